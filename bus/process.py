@@ -1,0 +1,147 @@
+"""What every subsume process on the bus has: a session, the bus clock, a liveliness token, a
+heartbeat with counters, and control keys it obeys (reset, inhibit, kill).
+
+The heartbeat is sent from the process's own loop, not from Zenoh's threads: a process whose loop is
+stuck stops beating and is shown *stale* even though its session (and its liveliness token) live on.
+"""
+
+from __future__ import annotations
+
+import logging
+import os
+import random
+import signal
+import socket
+import threading
+import time
+from collections.abc import Callable
+from types import FrameType
+
+from ..errors import MessageError
+from . import keys
+from .clock import BusClock
+from .config import BusSettings
+from .messages import Header, Message, Signal, Status, decode, encode
+from .session import Bus, Publisher, RateLimitedLog
+
+log = logging.getLogger("subsume")
+
+#: Wall seconds between heartbeats; a process silent for STALE_AFTER is shown stale.
+HEARTBEAT = 0.2
+STALE_AFTER = 0.6
+
+
+def hostname() -> str:
+    return os.environ.get("SUBSUME_HOST") or socket.gethostname()
+
+
+class BusProcess:
+    """Base of module runners, the mediator and the hardware adapter."""
+
+    node = "process"
+
+    def __init__(self, settings: BusSettings, robot: str, name: str, clock_mode: str = "auto") -> None:
+        self.robot = keys.check_name(robot, "robot name")
+        self.name = keys.check_name(name, "process name")
+        self.settings = settings
+        self.bus = Bus.open(settings)
+        self.clock = BusClock(clock_mode)
+        self.boot = random.getrandbits(63)
+        self.started = time.time()
+        self.counters: dict[str, float] = {"in": 0, "out": 0, "drops": 0}
+        self.stop = threading.Event()
+        self.wake = threading.Event()
+        self.ratelog = RateLimitedLog(log)
+        self._status_pub = self.bus.publisher(keys.status(robot, name))
+        self._next_beat = 0.0
+        self._seq: dict[str, int] = {}
+        self._pubs: dict[str, Publisher] = {}
+        self.bus.subscribe(keys.clock(robot), self._on_clock)
+        self.bus.subscribe(keys.control(robot, name), self._on_control)
+
+    # -- lifecycle -------------------------------------------------------------------------------
+
+    def announce(self) -> None:
+        """Declare the liveliness token: from now on `subsume ps` lists this process."""
+        self.bus.token(keys.alive(self.robot, self.name))
+        self.beat(force=True)
+
+    def install_signals(self) -> None:
+        def on_signal(signum: int, _frame: FrameType | None) -> None:
+            self.stop.set()
+            self.wake.set()
+
+        signal.signal(signal.SIGTERM, on_signal)
+        signal.signal(signal.SIGINT, on_signal)
+
+    def close(self) -> None:
+        self.bus.close()
+
+    # -- control ---------------------------------------------------------------------------------
+
+    def _on_clock(self, key: str, payload: bytes) -> None:
+        self.clock.on_payload(key, payload)
+        self.wake.set()
+
+    def _on_control(self, key: str, payload: bytes) -> None:
+        cmd = keys.last_chunk(key)
+        try:
+            _, msg = decode(payload)
+        except MessageError as err:
+            self.drop(f"ctl/{cmd}", err)
+            return
+        if cmd == "kill":
+            log.info("%s: kill requested on the bus", self.name)
+            self.stop.set()
+        else:
+            self.control(cmd, msg)
+        self.wake.set()
+
+    def control(self, cmd: str, msg: Message) -> None:
+        """Handle reset/inhibit; subclasses override."""
+
+    # -- counters, heartbeat ---------------------------------------------------------------------
+
+    def drop(self, where: str, err: Exception | str) -> None:
+        self.counters["drops"] += 1
+        self.ratelog.warning(f"drop:{where}", "%s: dropped a message on %s: %s", self.name, where, err)
+
+    def state(self) -> str:
+        return "running"
+
+    def beat(self, force: bool = False) -> None:
+        now = time.monotonic()
+        if not force and now < self._next_beat:
+            return
+        self._next_beat = now + HEARTBEAT
+        st = Status(
+            self.name, self.node, hostname(), os.getpid(), self.started, self.state(), dict(self.counters)
+        )
+        self._status_pub.put(encode(st, self._header("status", self.clock.now())))
+
+    def _header(self, port: str, stamp: float) -> Header:
+        seq = self._seq.get(port, 0)
+        self._seq[port] = seq + 1
+        return Header(self.name, seq, stamp, self.boot)
+
+    def publish(self, key: str, port: str, msg: Message, stamp: float) -> None:
+        pub = self._pubs.get(key)
+        if pub is None:
+            pub = self._pubs[key] = self.bus.publisher(key)
+        pub.put(encode(msg, self._header(port, stamp)))
+        self.counters["out"] += 1
+
+    def send_signal(self, module: str, cmd: str, value: float = 0.0) -> None:
+        self.bus.put(keys.control(self.robot, module, cmd), encode(Signal(value), self._header("ctl", 0.0)))
+
+    def loop(self, step: Callable[[], float | None]) -> None:
+        """Run ``step`` whenever woken (input, clock) or when its returned wall timeout expires."""
+        timeout: float | None = 0.0
+        while not self.stop.is_set():
+            wait = HEARTBEAT if timeout is None else min(timeout, HEARTBEAT)
+            self.wake.wait(wait)
+            self.wake.clear()
+            if self.stop.is_set():
+                break
+            timeout = step()
+            self.beat()

@@ -1,0 +1,177 @@
+"""A thin, typed wrapper over a Zenoh session: the only place that calls zenoh's API.
+
+Callbacks never raise into Zenoh: a handler that fails is logged (rate-limited) and counted.
+"""
+
+from __future__ import annotations
+
+import logging
+import threading
+import time
+from collections.abc import Callable
+from typing import Any
+
+import zenoh
+
+from ..errors import BusError
+from .config import BusSettings, build, router_config
+
+log = logging.getLogger("subsume.bus")
+
+RawHandler = Callable[[str, bytes], None]
+LivelinessHandler = Callable[[str, bool], None]
+
+
+class RateLimitedLog:
+    """Log at most one line per ``interval`` seconds per key; count the rest."""
+
+    def __init__(self, logger: logging.Logger, interval: float = 2.0) -> None:
+        self._log = logger
+        self._interval = interval
+        self._last: dict[str, float] = {}
+        self._suppressed: dict[str, int] = {}
+        self._lock = threading.Lock()
+
+    def warning(self, key: str, msg: str, *args: Any) -> None:
+        now = time.monotonic()
+        with self._lock:
+            last = self._last.get(key, -1e9)
+            if now - last < self._interval:
+                self._suppressed[key] = self._suppressed.get(key, 0) + 1
+                return
+            n = self._suppressed.pop(key, 0)
+            self._last[key] = now
+        if n:
+            msg += f" (+{n} similar)"
+        self._log.warning(msg, *args)
+
+
+_ratelog = RateLimitedLog(log)
+
+
+class Publisher:
+    """Publishes raw payloads on one key."""
+
+    def __init__(self, pub: zenoh.Publisher) -> None:
+        self._pub = pub
+
+    def put(self, payload: bytes) -> None:
+        try:
+            self._pub.put(payload)
+        except zenoh.ZError as err:
+            _ratelog.warning(f"put:{self._pub.key_expr}", "put on %s failed: %s", self._pub.key_expr, err)
+
+    def close(self) -> None:
+        try:
+            self._pub.undeclare()
+        except zenoh.ZError:
+            pass
+
+
+class Bus:
+    """One Zenoh session of one process."""
+
+    def __init__(self, session: zenoh.Session) -> None:
+        self._session = session
+        self._keep: list[Any] = []
+        self.callback_errors = 0
+
+    @classmethod
+    def open(cls, settings: BusSettings) -> Bus:
+        cfg = build(settings)
+        try:
+            return cls(zenoh.open(cfg))
+        except zenoh.ZError as err:
+            raise BusError(
+                f"could not open a Zenoh session ({err}); is the router running? "
+                f"Start one with `subsume router` or `subsume up`, or point --connect at it"
+            ) from err
+
+    @classmethod
+    def open_router(cls, listen: list[str], config_file: str | None = None) -> Bus:
+        cfg = router_config(listen, config_file)
+        try:
+            return cls(zenoh.open(cfg))
+        except zenoh.ZError as err:
+            raise BusError(f"could not open the router on {', '.join(listen)}: {err}") from err
+
+    @property
+    def zid(self) -> str:
+        return str(self._session.zid())
+
+    def publisher(self, key: str, *, express: bool = False) -> Publisher:
+        try:
+            return Publisher(self._session.declare_publisher(key, express=express))
+        except zenoh.ZError as err:
+            raise BusError(f"could not declare a publisher on {key!r}: {err}") from err
+
+    def put(self, key: str, payload: bytes) -> None:
+        try:
+            self._session.put(key, payload)
+        except zenoh.ZError as err:
+            raise BusError(f"put on {key!r} failed: {err}") from err
+
+    def subscribe(self, key: str, handler: RawHandler) -> Any:
+        """Call ``handler(key, payload)`` on Zenoh's thread for every sample on ``key``."""
+
+        def on_sample(sample: zenoh.Sample) -> None:
+            try:
+                handler(str(sample.key_expr), sample.payload.to_bytes())
+            except Exception as err:  # never raise into Zenoh's thread
+                self.callback_errors += 1
+                _ratelog.warning(f"cb:{key}", "handler for %s failed: %r", key, err)
+
+        try:
+            sub = self._session.declare_subscriber(key, on_sample)
+        except zenoh.ZError as err:
+            raise BusError(f"could not subscribe to {key!r}: {err}") from err
+        self._keep.append(sub)
+        return sub
+
+    def token(self, key: str) -> Any:
+        try:
+            tok = self._session.liveliness().declare_token(key)
+        except zenoh.ZError as err:
+            raise BusError(f"could not declare liveliness token {key!r}: {err}") from err
+        self._keep.append(tok)
+        return tok
+
+    def alive(self, key: str, timeout: float = 1.0) -> list[str]:
+        """Keys of the liveliness tokens matching ``key`` now."""
+        found = []
+        try:
+            for reply in self._session.liveliness().get(key, timeout=timeout):
+                if reply.ok is not None:
+                    found.append(str(reply.ok.key_expr))
+        except zenoh.ZError as err:
+            raise BusError(f"liveliness query {key!r} failed: {err}") from err
+        return found
+
+    def watch_alive(self, key: str, handler: LivelinessHandler, history: bool = True) -> Any:
+        """Call ``handler(key, alive)`` as tokens matching ``key`` appear and vanish."""
+
+        def on_sample(sample: zenoh.Sample) -> None:
+            try:
+                handler(str(sample.key_expr), sample.kind == zenoh.SampleKind.PUT)
+            except Exception as err:
+                self.callback_errors += 1
+                _ratelog.warning(f"live:{key}", "liveliness handler for %s failed: %r", key, err)
+
+        try:
+            sub = self._session.liveliness().declare_subscriber(key, on_sample, history=history)
+        except zenoh.ZError as err:
+            raise BusError(f"could not watch liveliness {key!r}: {err}") from err
+        self._keep.append(sub)
+        return sub
+
+    def close(self) -> None:
+        for obj in reversed(self._keep):
+            try:
+                obj.undeclare()
+            except (zenoh.ZError, AttributeError):
+                pass
+        self._keep.clear()
+        try:
+            self._session.close()
+        except zenoh.ZError:
+            pass

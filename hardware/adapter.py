@@ -1,0 +1,248 @@
+"""The hardware-adapter process: the only process that touches hardware.
+
+It takes the motor commands of TURN and FORWARD (each on its own input, added together), and publishes
+sonar, odometry, encoders, bump and the motor command actually applied. With a simulated base it also
+publishes the bus clock and paces the simulation at ``speed`` times real time.
+
+Safety, whatever the backend:
+
+- a watchdog: each motor input counts only for ``watchdog`` bus seconds after its last valid message;
+  with no valid command, the motors are at zero;
+- every command is clamped to the base's limits and non-finite values are rejected (the codec already
+  drops NaN and inf: they never reach the motors);
+- an e-stop key (``subsume/<robot>/hw/estop``) zeroes the motors while active;
+- zero velocity is commanded first on shutdown, and first on start.
+"""
+
+from __future__ import annotations
+
+import json
+import logging
+import math
+import os
+import threading
+import time
+from collections.abc import Mapping
+from pathlib import Path
+
+from ..bus import keys
+from ..bus.config import BusSettings
+from ..bus.mediation import SeqFilter
+from ..bus.messages import Bump, Clock, EStop, Encoders, Odometry, Sonar, Velocity, decode
+from ..bus.process import BusProcess
+from ..errors import MessageError
+from .base import MotorBase
+
+log = logging.getLogger("subsume.adapter")
+
+FRAME = 0.05  # bus seconds between sensor frames (20 Hz, the paper's sonar rate)
+
+
+class Adapter(BusProcess):
+    node = "robot"
+
+    def __init__(
+        self,
+        settings: BusSettings,
+        robot: str,
+        base: MotorBase,
+        routes: Mapping[str, str],
+        *,
+        watchdog: float = 0.3,
+        speed: float = 1.0,
+        duration: float | None = None,
+        track: str | None = None,
+        meta: dict[str, object] | None = None,
+    ) -> None:
+        super().__init__(settings, robot, "robot", clock_mode="wall" if base.simulated else "auto")
+        self.base = base
+        self.base.stop()
+        self.watchdog = watchdog
+        self.speed = speed
+        self.duration = duration
+        self.track_path = track
+        self.meta = meta or {}
+        self._lock = threading.Lock()
+        self._cmd: dict[str, tuple[float, float, float]] = {}  # input -> (v, w, bus time received)
+        self._estop = False
+        self.sim_t = 0.0
+        self.counters.update({"watchdog_stops": 0, "estops": 0, "overruns": 0})
+        self._dog_fired = True
+        for port in ("turn", "forward"):
+            key = routes.get(port)
+            if key:
+                self.bus.subscribe(key, self._motor_handler(port))
+        self.bus.subscribe(keys.estop(robot), self._on_estop)
+        self._out = {p: keys.out(robot, "robot", p) for p in ("sonar", "odometry", "encoders", "bump", "motors")}
+        self._truth_key = keys.sim(robot, "pose")
+        self._clock_key = keys.clock(robot)
+        self.wall_started = time.monotonic()
+
+    def now(self) -> float:
+        return self.sim_t if self.base.simulated else self.clock.now()
+
+    def _motor_handler(self, port: str):  # type: ignore[no-untyped-def]
+        seq = SeqFilter()
+
+        def handler(_key: str, payload: bytes) -> None:
+            try:
+                header, msg = decode(payload)
+            except MessageError as err:
+                self.drop(port, err)
+                return
+            if not isinstance(msg, Velocity):
+                self.drop(port, f"{msg.kind} message on a motor input")
+                return
+            if not seq.accept(header):
+                self.drop(port, "duplicate or out-of-order motor command")
+                return
+            self.counters["in"] += 1
+            with self._lock:
+                self._cmd[port] = (msg.v, msg.w, self.now())
+
+        return handler
+
+    def _on_estop(self, _key: str, payload: bytes) -> None:
+        try:
+            _, msg = decode(payload)
+        except MessageError as err:
+            self.drop("estop", err)
+            # a garbled e-stop is treated as an e-stop: the safe reading of an unreadable message
+            msg = EStop(True)
+        if isinstance(msg, EStop):
+            if msg.active and not self._estop:
+                self.counters["estops"] += 1
+            self._estop = msg.active
+
+    def command(self) -> tuple[float, float]:
+        """The motor command now: the sum of the inputs the watchdog still trusts."""
+        now = self.now()
+        v = w = 0.0
+        live = False
+        with self._lock:
+            for cv, cw, at in self._cmd.values():
+                if now - at <= self.watchdog:
+                    v += cv
+                    w += cw
+                    live = True
+        if not live:
+            if not self._dog_fired and self._cmd:
+                self.counters["watchdog_stops"] += 1
+            self._dog_fired = True
+            return 0.0, 0.0
+        self._dog_fired = False
+        if self._estop:
+            return 0.0, 0.0
+        return v, w
+
+    def state(self) -> str:
+        if self._estop:
+            return "estop"
+        return "driving" if self.base.last_command != (0.0, 0.0) else "stopped"
+
+    def beat(self, force: bool = False) -> None:
+        self.counters.update(self.base.health())
+        super().beat(force)
+
+    # -- the loop -------------------------------------------------------------------------------
+
+    def run(self) -> int:
+        self.install_signals()
+        self.announce()
+        try:
+            if self.base.simulated:
+                self._run_sim()
+            else:
+                self._run_device()
+        finally:
+            try:
+                self.base.close()
+                self.publish(self._out["motors"], "motors", Velocity(0.0, 0.0), self.now())
+            finally:
+                self.write_track()
+                self.close()
+        return 0
+
+    def _publish(self, r) -> None:  # type: ignore[no-untyped-def]
+        now = r.t if self.base.simulated else self.now()
+        if self.base.simulated:
+            self.bus.put(self._clock_key, self._encode_clock(now))
+        if r.sonar is not None:
+            self.publish(self._out["sonar"], "sonar", Sonar(tuple(r.sonar), 6.0, math.radians(15.0)), now)
+        x, y, th, s, v, w = r.odometry
+        self.publish(self._out["odometry"], "odometry", Odometry(x, y, th, s, v, w), now)
+        self.publish(self._out["encoders"], "encoders", Encoders(*r.encoders), now)
+        self.publish(self._out["bump"], "bump", Bump(r.bump), now)
+        cv, cw = self.base.last_command
+        self.publish(self._out["motors"], "motors", Velocity(cv, cw), now)
+
+    def _encode_clock(self, t: float) -> bytes:
+        from ..bus.messages import encode
+
+        return encode(Clock(t, self.speed), self._header("clock", t))
+
+    def _run_sim(self) -> None:
+        sim = self.base.sim  # type: ignore[attr-defined]
+        steps_per_frame = max(1, round(FRAME / sim.dt))
+        wall_per_frame = FRAME / self.speed
+        deadline = time.monotonic()
+        self._publish(sim.read())
+        next_track = 10.0
+        while not self.stop.is_set():
+            for _ in range(steps_per_frame):
+                self.base.drive(*self.command())
+                sim.step()
+                self.sim_t = sim.t
+            self._publish(sim.read())
+            if self.duration is not None and self.sim_t >= self.duration - 1e-9:
+                break
+            if self.sim_t >= next_track:
+                next_track += 10.0
+                self.write_track()
+            self.beat()
+            deadline += wall_per_frame
+            delay = deadline - time.monotonic()
+            if delay > 0:
+                self.stop.wait(delay)
+            elif delay < -0.5:
+                self.counters["overruns"] += 1
+                deadline = time.monotonic()
+
+    def _run_device(self) -> None:
+        period = 0.02
+        while not self.stop.is_set():
+            self.base.drive(*self.command())
+            r = self.base.poll(period)
+            if r is not None:
+                self._publish(r)
+            self.beat()
+            self.stop.wait(period)
+
+    def write_track(self) -> None:
+        """Write the ground truth recorded so far (atomically: a crash never loses what was written)."""
+        if not self.track_path or not self.base.simulated:
+            return
+        sim = self.base.sim  # type: ignore[attr-defined]
+        tr = sim.track
+        data = {
+            **self.meta,
+            "world": sim.world.name,
+            "sim_time": sim.t,
+            "wall_time": time.monotonic() - self.wall_started,
+            "speed": self.speed,
+            "collisions": sim.collisions,
+            "collision_events": tr.collisions,
+            "commands_clamped": self.base.counters.clamped,
+            "commands_rejected": self.base.counters.rejected,
+            "watchdog_stops": self.counters["watchdog_stops"],
+            "drops": self.counters["drops"],
+            "t": tr.t,
+            "x": tr.x,
+            "y": tr.y,
+            "theta": tr.theta,
+            "clearance": tr.clearance,
+        }
+        path = Path(self.track_path)
+        tmp = path.with_suffix(path.suffix + f".{os.getpid()}.tmp")
+        tmp.write_text(json.dumps(data))
+        tmp.replace(path)

@@ -1,0 +1,60 @@
+"""FORWARD: makes the robot travel the distance TURN handed over. While COLLIDE's halt is present
+there is no forward motion (turning is still allowed): a halt stops the motion in progress
+(Brooks 1986, level 0)."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+from ..bus.messages import Busy, Distance, Halt, Odometry, Velocity
+from .module import NIL, Module, Outputs, Ports
+
+
+class Forward(Module):
+    inputs = {"distance": Distance, "halt": Halt, "odometry": Odometry}
+    outputs = {"forward": Velocity, "busy": Busy}
+
+    @dataclass
+    class Params:
+        v_max: float = 0.35  # [m/s]
+        v_min: float = 0.05
+        gain: float = 1.0  # slow down over the last metre
+        halt_hold: float = 0.2  # a halt counts as present this long after it arrived [s]
+
+    def reset(self) -> None:
+        super().reset()
+        self.s0 = 0.0
+        self.goal = 0.0
+
+    def halted(self, ports: Ports, now: float) -> bool:
+        h = ports.fresh("halt", Halt, now, self.p.halt_hold)
+        return h is not None and h.active
+
+    def step(self, ports: Ports, now: float) -> Outputs:
+        odo = ports.get("odometry", Odometry)
+        if odo is None:
+            return {}
+        was = self.state
+        out: Outputs = {}
+        cmd = ports.get("distance", Distance)
+        if ports.new("distance") and cmd is not None:
+            if cmd.d <= 0 or self.halted(ports, now):
+                self.state = NIL
+                out["busy"] = Busy(False)  # refused or stopped: TURN must know
+            else:
+                self.state = "driving"
+                self.s0, self.goal = odo.s, cmd.d
+        if self.state == "driving" and self.halted(ports, now):
+            self.state = "nil"
+        if self.state == "driving":
+            remaining = self.goal - (odo.s - self.s0)
+            if remaining <= 0.01:
+                self.state = NIL
+            else:
+                v = max(self.p.v_min, min(self.p.v_max, self.p.gain * remaining))
+                out["forward"] = Velocity(v, 0.0)
+        if self.state == NIL and was != NIL:
+            out["forward"] = Velocity(0.0, 0.0)
+        if (self.state == NIL) != (was == NIL):
+            out["busy"] = Busy(self.state != NIL)
+        return out

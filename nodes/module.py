@@ -1,0 +1,165 @@
+"""The paper's module (Brooks 1986, Figure 2), as a pure class.
+
+A module has declared input ports, each a single-slot register that holds the latest message; declared
+outputs; a finite-state controller with a few geometric functions; and two special inputs: *reset*
+(back to the initial state, "nil") and *inhibit* (no output while active). A module never touches the
+bus: :meth:`Module.step` gets the ports and the bus-clock time and returns the messages to send. The
+runner (``subsume.bus.runner``) owns the process, the session and the loop, and implements reset and
+inhibit around ``step``.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from collections.abc import Mapping
+from dataclasses import dataclass
+from typing import Any, ClassVar, TypeVar
+
+from ..bus.messages import Header, Message
+from ..errors import ConfigError, PortError
+
+M = TypeVar("M", bound=Message)
+
+NIL = "nil"
+
+
+@dataclass(slots=True)
+class Slot:
+    """What an input port holds: the latest message, its header and when it arrived (bus time)."""
+
+    msg: Message
+    header: Header
+    at: float
+
+
+class Ports:
+    """The input registers of one module at one step. Undeclared ports fail loudly."""
+
+    def __init__(self, declared: Mapping[str, type[Message]]) -> None:
+        self._declared = declared
+        self._slots: dict[str, Slot] = {}
+        self._new: frozenset[str] = frozenset()
+
+    def _check(self, port: str) -> None:
+        if port not in self._declared:
+            raise PortError(f"port {port!r} is not declared; inputs are {sorted(self._declared)}")
+
+    def put(self, port: str, slot: Slot) -> None:
+        self._check(port)
+        self._slots[port] = slot
+
+    def begin_step(self, new: set[str] | frozenset[str]) -> None:
+        self._new = frozenset(new)
+
+    def get(self, port: str, kind: type[M]) -> M | None:
+        """The latest message on ``port`` (None until one arrives)."""
+        self._check(port)
+        slot = self._slots.get(port)
+        if slot is None:
+            return None
+        if not isinstance(slot.msg, kind):
+            raise PortError(f"port {port!r} holds {slot.msg.kind}, not {kind.kind}")
+        return slot.msg
+
+    def new(self, port: str) -> bool:
+        """Whether ``port`` received a message since the previous step."""
+        self._check(port)
+        return port in self._new
+
+    def age(self, port: str, now: float) -> float:
+        """Bus seconds since ``port`` last received a message (inf if never)."""
+        self._check(port)
+        slot = self._slots.get(port)
+        return math.inf if slot is None else now - slot.at
+
+    def fresh(self, port: str, kind: type[M], now: float, within: float) -> M | None:
+        """The latest message on ``port`` if it arrived within ``within`` bus seconds, else None."""
+        msg = self.get(port, kind)
+        return msg if msg is not None and now - self._slots[port].at <= within else None
+
+    def clear(self) -> None:
+        self._slots.clear()
+
+
+Outputs = dict[str, Message]
+
+
+class Module:
+    """Base of every behaviour module.
+
+    Subclasses declare ``inputs`` and ``outputs`` (port name → message class), an optional ``period``
+    (bus seconds between timer steps; None: step only when an input arrives), and a nested ``Params``
+    dataclass. ``reset()`` must put every piece of state back to its initial value.
+    """
+
+    inputs: ClassVar[Mapping[str, type[Message]]] = {}
+    outputs: ClassVar[Mapping[str, type[Message]]] = {}
+    period: ClassVar[float | None] = None
+
+    @dataclass
+    class Params:
+        pass
+
+    def __init__(self, **params: Any) -> None:
+        self.p = self.make_params(params)
+        self.state = NIL
+        self.reset()
+
+    @classmethod
+    def make_params(cls, params: Mapping[str, Any], *, where: str | None = None) -> Any:
+        """Build ``Params`` from a mapping; unknown names and wrong types are ConfigErrors."""
+        known = {f.name: f for f in dataclasses.fields(cls.Params)}
+        values: dict[str, Any] = {}
+        for name, value in params.items():
+            if name not in known:
+                raise ConfigError(
+                    f"{cls.__name__.lower()} has no parameter {name!r}; it has {sorted(known) or 'none'}",
+                    entry=where or name,
+                )
+            default = getattr(cls.Params(), name)
+            values[name] = _coerce(value, type(default), where or name)
+        return cls.Params(**values)
+
+    def reset(self) -> None:
+        """The paper's reset input: back to state nil."""
+        self.state = NIL
+
+    def step(self, ports: Ports, now: float) -> Outputs:
+        """React to the inputs at bus time ``now``; never block. Return {output port: message}."""
+        raise NotImplementedError
+
+
+def _coerce(value: Any, kind: type, where: str) -> Any:
+    if kind is bool:
+        if isinstance(value, bool):
+            return value
+        if isinstance(value, str) and value.lower() in ("true", "false", "1", "0", "yes", "no"):
+            return value.lower() in ("true", "1", "yes")
+    elif kind is float:
+        try:
+            f = float(value)
+        except (TypeError, ValueError):
+            pass
+        else:
+            if math.isfinite(f) and not isinstance(value, bool):
+                return f
+    elif kind is int:
+        try:
+            if not isinstance(value, bool) and float(value) == int(float(value)):
+                return int(float(value))
+        except (TypeError, ValueError, OverflowError):
+            pass
+    elif kind is str:
+        return str(value)
+    else:
+        return value
+    raise ConfigError(f"{value!r} is not a valid {kind.__name__}", entry=where)
+
+
+def wrap_angle(a: float) -> float:
+    """An angle folded into (-π, π]."""
+    a = math.fmod(a + math.pi, 2 * math.pi)
+    if a <= 0:
+        a += 2 * math.pi
+    return a - math.pi

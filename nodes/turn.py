@@ -1,0 +1,85 @@
+"""TURN: rotates the robot in place until it faces the commanded heading, then passes control (the
+distance) to FORWARD, and holds the heading while FORWARD drives (Brooks 1986, level 0).
+
+States: nil (idle) → turning → holding → nil when FORWARD reports it is done. A new heading close to
+the current one while holding only updates the target, so a stream of headings steers smoothly.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+from ..bus.messages import Busy, Distance, Heading, Odometry, Velocity
+from .module import NIL, Module, Outputs, Ports, wrap_angle
+
+
+class Turn(Module):
+    inputs = {"heading": Heading, "odometry": Odometry, "forward_busy": Busy}
+    outputs = {"turn": Velocity, "forward": Distance, "busy": Busy}
+
+    @dataclass
+    class Params:
+        gain: float = 3.0  # turn rate per radian of error
+        w_max: float = 1.5  # [rad/s]
+        w_min: float = 0.25  # slower turns stall in the wheels' deadband
+        tolerance: float = 0.12  # hand over to FORWARD within this error [rad]
+        hold: float = 0.6  # a new heading this close keeps FORWARD driving [rad]
+        hold_gain: float = 2.0
+        commit: float = 0.5  # once turning, keep the target this long before taking a new one [s]
+
+    def reset(self) -> None:
+        super().reset()
+        self.target = 0.0
+        self.distance = 0.0
+        self.handed_at = -math.inf
+        self.turn_since = -math.inf
+
+    def step(self, ports: Ports, now: float) -> Outputs:
+        odo = ports.get("odometry", Odometry)
+        if odo is None:
+            return {}
+        out: Outputs = {}
+        was = self.state
+        head = ports.get("heading", Heading)
+        committed = self.state == "turning" and now - self.turn_since < self.p.commit
+        if ports.new("heading") and head is not None and not committed:
+            # a stream of headings must not make the robot dither: a turn, once begun, is kept a while
+            self.target = odo.theta + head.angle
+            self.distance = head.distance
+            if self.state == "holding" and abs(head.angle) < self.p.hold:
+                out["forward"] = Distance(self.distance)
+            else:
+                if self.state == "holding":
+                    out["forward"] = Distance(0.0)
+                if self.state != "turning":
+                    self.turn_since = now
+                self.state = "turning"
+        fwd = ports.get("forward_busy", Busy)
+        if (
+            self.state == "holding"
+            and ports.new("forward_busy")
+            and fwd is not None
+            and not fwd.busy
+            and now - self.handed_at > 0.05
+            and "forward" not in out
+        ):
+            self.state = NIL
+        err = wrap_angle(self.target - odo.theta)
+        if self.state == "turning":
+            if abs(err) < self.p.tolerance:
+                self.state = "holding"
+                self.handed_at = now
+                out["forward"] = Distance(self.distance)
+                out["turn"] = Velocity(0.0, self.p.hold_gain * err)
+            else:
+                w = max(self.p.w_min, min(self.p.w_max, self.p.gain * abs(err)))
+                out["turn"] = Velocity(0.0, math.copysign(w, err))
+        elif self.state == "holding":
+            if ports.new("odometry"):
+                out["turn"] = Velocity(0.0, max(-self.p.w_max, min(self.p.w_max, self.p.hold_gain * err)))
+        elif was != NIL:
+            out["turn"] = Velocity(0.0, 0.0)
+        if (self.state == NIL) != (was == NIL):
+            out["busy"] = Busy(self.state != NIL)
+        return out

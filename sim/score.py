@@ -1,0 +1,81 @@
+"""Scoring a run from its recorded ground truth: the fields of ``subsume sim run``'s report.
+
+Report fields:
+
+- ``collisions``: contacts of the robot with a wall or obstacle that began during the run;
+- ``min_clearance_m``: the smallest distance between the robot's surface and anything, over the run;
+- ``path_length_m``: ground-truth distance travelled;
+- ``rooms_visited``: rooms (named polygons of the world) the robot's centre entered, in order of visit;
+- ``door_passages``: how many times the robot's centre crossed a named door segment, and which;
+- ``coverage``: fraction of the rooms' floor (0.25 m cells) that came within 0.5 m of the robot's centre;
+- ``sim_time_s``, ``wall_time_s``, ``speed``: how long the run took, in both clocks, and the speed asked;
+- ``commands_clamped``, ``commands_rejected``, ``watchdog_stops``: the adapter's safety counters.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import numpy as np
+
+from .world import World
+
+
+def _crosses(p: tuple[float, float], q: tuple[float, float], a: tuple[float, float], b: tuple[float, float]) -> bool:
+    def orient(u: tuple[float, float], v: tuple[float, float], w: tuple[float, float]) -> float:
+        return (v[0] - u[0]) * (w[1] - u[1]) - (v[1] - u[1]) * (w[0] - u[0])
+
+    return (orient(a, b, p) > 0) != (orient(a, b, q) > 0) and (orient(p, q, a) > 0) != (orient(p, q, b) > 0)
+
+
+def coverage(world: World, xs: np.ndarray, ys: np.ndarray, cell: float = 0.25, reach: float = 0.5) -> float:
+    if not world.rooms or len(xs) == 0:
+        return 0.0
+    x0, y0, x1, y1 = world.bounds()
+    gx, gy = np.meshgrid(np.arange(x0 + cell / 2, x1, cell), np.arange(y0 + cell / 2, y1, cell))
+    pts = np.column_stack([gx.ravel(), gy.ravel()])
+    inside = np.array([world.room_at((float(x), float(y))) is not None for x, y in pts])
+    pts = pts[inside]
+    if len(pts) == 0:
+        return 0.0
+    seen = np.zeros(len(pts), dtype=bool)
+    path = np.column_stack([xs, ys])[:: max(1, len(xs) // 4000)]
+    for chunk in np.array_split(path, max(1, len(path) // 500)):
+        d2 = ((pts[:, None, :] - chunk[None, :, :]) ** 2).sum(-1)
+        seen |= (d2 <= reach * reach).any(1)
+    return float(seen.mean())
+
+
+def score(world: World, track: dict[str, Any]) -> dict[str, Any]:
+    xs = np.asarray(track.get("x", []), dtype=float)
+    ys = np.asarray(track.get("y", []), dtype=float)
+    rooms: list[str] = []
+    for x, y in zip(xs, ys, strict=True):
+        r = world.room_at((float(x), float(y)))
+        if r is not None and r not in rooms:
+            rooms.append(r)
+    passages: dict[str, int] = {}
+    for i in range(len(xs) - 1):
+        p, q = (xs[i], ys[i]), (xs[i + 1], ys[i + 1])
+        for d in world.doors:
+            if _crosses(p, q, d.a, d.b):
+                passages[d.name] = passages.get(d.name, 0) + 1
+    path = float(np.hypot(np.diff(xs), np.diff(ys)).sum()) if len(xs) > 1 else 0.0
+    clear = track.get("clearance", [])
+    return {
+        "world": world.name,
+        "collisions": int(track.get("collisions", 0)),
+        "min_clearance_m": round(float(min(clear)), 4) if clear else math.nan,
+        "path_length_m": round(path, 3),
+        "rooms_visited": rooms,
+        "door_passages": sum(passages.values()),
+        "doors_passed": passages,
+        "coverage": round(coverage(world, xs, ys), 4),
+        "sim_time_s": round(float(track.get("sim_time", 0.0)), 3),
+        "wall_time_s": round(float(track.get("wall_time", 0.0)), 3),
+        "speed": track.get("speed"),
+        "commands_clamped": track.get("commands_clamped", 0),
+        "commands_rejected": track.get("commands_rejected", 0),
+        "watchdog_stops": track.get("watchdog_stops", 0),
+    }

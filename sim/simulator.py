@@ -1,0 +1,203 @@
+"""The simulated robot in its world: pymunk physics on a fixed step, sonars, encoders, collisions.
+
+Nothing here knows the bus. The hardware adapter's ``sim`` backend owns one :class:`Simulator`,
+commands it with :meth:`command` and advances it with :meth:`step`.
+
+The robot is a round differential-drive base. Its wheels are velocity-controlled with acceleration
+limits; pymunk resolves contacts, and any contact of the robot with a wall or obstacle that begins is
+counted as one collision.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+import pymunk
+
+from . import sonar
+from .readings import Readings
+from .world import World
+
+ROBOT_T, WALL_T, MOVER_T = 1, 2, 3
+
+
+@dataclass(frozen=True)
+class RobotSpec:
+    """A base close to the MIT robot's: round, slow, turns in place."""
+
+    radius: float = 0.2
+    wheel_base: float = 0.35
+    v_max: float = 0.4  # m/s
+    w_max: float = 2.0  # rad/s
+    accel: float = 1.0  # m/s^2
+    alpha: float = 6.0  # rad/s^2
+    ticks_per_m: float = 2000.0
+    slip: float = 0.0  # std dev of relative wheel slip per step (odometry error)
+
+
+@dataclass
+class Track:
+    """Ground truth recorded every frame, for the report and the plot."""
+
+    t: list[float] = field(default_factory=list)
+    x: list[float] = field(default_factory=list)
+    y: list[float] = field(default_factory=list)
+    theta: list[float] = field(default_factory=list)
+    clearance: list[float] = field(default_factory=list)
+    collisions: list[tuple[float, float, float]] = field(default_factory=list)  # t, x, y
+
+
+class Simulator:
+    def __init__(
+        self,
+        world: World,
+        *,
+        robot: RobotSpec | None = None,
+        ring: sonar.SonarRing | None = None,
+        dt: float = 0.01,
+        seed: int = 0,
+    ) -> None:
+        self.world = world
+        self.spec = robot or RobotSpec()
+        self.ring = ring or sonar.SonarRing()
+        self.dt = dt
+        self.rng = np.random.default_rng(seed)
+        self.t = 0.0
+        self.space = pymunk.Space()
+        self.space.gravity = (0.0, 0.0)
+        self._static = np.array([[*a, *b] for a, b in world.static_segments()], dtype=float).reshape(-1, 4)
+        for a, b in world.static_segments():
+            seg = pymunk.Segment(self.space.static_body, a, b, 0.01)
+            seg.collision_type = WALL_T
+            seg.friction = 0.3
+            self.space.add(seg)
+        self._movers: list[tuple[pymunk.Body, pymunk.Poly]] = []
+        for m in world.movers:
+            body = pymunk.Body(body_type=pymunk.Body.KINEMATIC)
+            body.position = m.path[0]
+            poly = pymunk.Poly.create_box(body, m.size)
+            poly.collision_type = MOVER_T
+            self.space.add(body, poly)
+            self._movers.append((body, poly))
+        x, y, th = world.start
+        mass = 10.0
+        self.body = pymunk.Body(mass, pymunk.moment_for_circle(mass, 0, self.spec.radius))
+        self.body.position = (x, y)
+        self.body.angle = th
+        self.shape = pymunk.Circle(self.body, self.spec.radius)
+        self.shape.collision_type = ROBOT_T
+        self.shape.friction = 0.3
+        self.space.add(self.body, self.shape)
+        self.contacts = 0
+        self.collisions = 0
+        self.space.on_collision(ROBOT_T, WALL_T, begin=self._begin, separate=self._separate)
+        self.space.on_collision(ROBOT_T, MOVER_T, begin=self._begin, separate=self._separate)
+        self._cmd = (0.0, 0.0)
+        self._v = 0.0
+        self._w = 0.0
+        # dead reckoning from the encoders
+        self._ticks = [0.0, 0.0]
+        self._odo = [x, y, th, 0.0]
+        self._last_wheels = (0.0, 0.0)
+        self.track = Track()
+
+    # -- collisions -----------------------------------------------------------------------------
+
+    def _begin(self, arbiter: pymunk.Arbiter, space: pymunk.Space, data: object) -> None:
+        if self.contacts == 0:
+            self.collisions += 1
+            p = self.body.position
+            self.track.collisions.append((self.t, p.x, p.y))
+        self.contacts += 1
+
+    def _separate(self, arbiter: pymunk.Arbiter, space: pymunk.Space, data: object) -> None:
+        self.contacts = max(0, self.contacts - 1)
+
+    # -- control --------------------------------------------------------------------------------
+
+    def command(self, v: float, w: float) -> None:
+        """Wheel speeds as forward speed and turn rate; the caller has already clamped them."""
+        self._cmd = (v, w)
+
+    @property
+    def pose(self) -> tuple[float, float, float]:
+        p = self.body.position
+        return (p.x, p.y, self.body.angle)
+
+    def step(self) -> None:
+        """Advance one physics step of ``dt``."""
+        dt = self.dt
+        s = self.spec
+        v_cmd, w_cmd = self._cmd
+        self._v += float(np.clip(v_cmd - self._v, -s.accel * dt, s.accel * dt))
+        self._w += float(np.clip(w_cmd - self._w, -s.alpha * dt, s.alpha * dt))
+        th = self.body.angle
+        self.body.velocity = (self._v * math.cos(th), self._v * math.sin(th))
+        self.body.angular_velocity = self._w
+        for m, (body, _) in zip(self.world.movers, self._movers, strict=True):
+            x0, y0 = body.position
+            x1, y1 = m.position(self.t + dt)
+            body.velocity = ((x1 - x0) / dt, (y1 - y0) / dt)
+        p0, a0 = self.body.position, self.body.angle
+        self.space.step(dt)
+        self.t += dt
+        # encoders: what the wheels actually turned, given where the body actually went
+        dp = self.body.position - p0
+        ds = dp.x * math.cos(a0) + dp.y * math.sin(a0)
+        da = self.body.angle - a0
+        dl = ds - da * s.wheel_base / 2
+        dr = ds + da * s.wheel_base / 2
+        if s.slip > 0:
+            dl *= 1 + self.rng.normal(0, s.slip)
+            dr *= 1 + self.rng.normal(0, s.slip)
+        self._ticks[0] += dl * s.ticks_per_m
+        self._ticks[1] += dr * s.ticks_per_m
+        # odometry from the (quantised) encoder ticks
+        left, right = self.encoders
+        dl_q = (left - self._last_wheels[0]) / s.ticks_per_m
+        dr_q = (right - self._last_wheels[1]) / s.ticks_per_m
+        self._last_wheels = (left, right)
+        d = (dl_q + dr_q) / 2
+        dth = (dr_q - dl_q) / s.wheel_base
+        ox, oy, oth, os_ = self._odo
+        mid = oth + dth / 2
+        self._odo = [ox + d * math.cos(mid), oy + d * math.sin(mid), oth + dth, os_ + abs(d)]
+
+    @property
+    def encoders(self) -> tuple[int, int]:
+        return (int(round(self._ticks[0])), int(round(self._ticks[1])))
+
+    def segments(self) -> np.ndarray:
+        """All segments sonars can see now: static walls plus the movers' current outlines."""
+        if not self._movers:
+            return self._static
+        extra = []
+        for body, poly in self._movers:
+            vs = [body.local_to_world(v) for v in poly.get_vertices()]
+            extra += [[a.x, a.y, b.x, b.y] for a, b in zip(vs, vs[1:] + vs[:1], strict=True)]
+        return np.vstack([self._static, np.array(extra)])
+
+    def clearance(self) -> float:
+        """Distance from the robot's surface to the nearest segment (negative when touching)."""
+        segs = self.segments()
+        x, y = self.body.position
+        a, b = segs[:, :2], segs[:, 2:]
+        ab = b - a
+        t = np.clip(((np.array([x, y]) - a) * ab).sum(1) / np.maximum((ab * ab).sum(1), 1e-12), 0, 1)
+        nearest = a + ab * t[:, None]
+        return float(np.hypot(nearest[:, 0] - x, nearest[:, 1] - y).min() - self.spec.radius)
+
+    def read(self) -> Readings:
+        """Sense: one sonar frame, odometry, encoders and the bump switch; and record ground truth."""
+        x, y, th = self.pose
+        ranges = sonar.read(self.ring, (x, y, th), self.spec.radius, self.segments(), self.rng)
+        ox, oy, oth, os_ = self._odo
+        tr = self.track
+        tr.t.append(self.t)
+        tr.x.append(x)
+        tr.y.append(y)
+        tr.theta.append(th)
+        tr.clearance.append(self.clearance())
+        return Readings(self.t, ranges, (ox, oy, oth, os_, self._v, self._w), self.encoders, self.contacts > 0)

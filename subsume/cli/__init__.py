@@ -1,0 +1,1 @@
+"""The ``subsume`` command line (typer): one module per command group."""

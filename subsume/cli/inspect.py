@@ -1,0 +1,319 @@
+"""Looking at a running robot: ``ps``, ``wires``, ``echo``, and fault injection with ``kill``,
+``pause`` and ``resume``."""
+
+from __future__ import annotations
+
+import os
+import signal
+import threading
+import time
+from dataclasses import dataclass
+from typing import Annotated
+
+import typer
+
+from ..bus import keys
+from ..bus.messages import Message, Status, Wires, decode
+from ..bus.process import STALE_AFTER
+from ..errors import ConfigError, MessageError
+from .common import Connect, Listen, Mode, Robot, ZenohConfig, errors, settings
+
+
+def _client(zenoh_config: str | None, mode: str | None, connect: list[str] | None, listen: list[str] | None):  # type: ignore[no-untyped-def]
+    from ..bus.session import Bus
+
+    s = settings(zenoh_config, mode, connect, listen)
+    if s.mode is None and not s.config_file:
+        s.mode = "client"  # a tool joins the bus without becoming part of the mesh
+    return Bus.open(s)
+
+
+@dataclass
+class ProcInfo:
+    name: str
+    alive: bool
+    status: Status | None
+    seen: float  # monotonic time of the last heartbeat
+
+    @property
+    def stale(self) -> bool:
+        return self.status is None or time.monotonic() - self.seen > STALE_AFTER
+
+
+def snapshot(bus: object, robot: str, listen_for: float = 0.5) -> tuple[dict[str, ProcInfo], list[Wires]]:
+    """Who is alive (liveliness) and what they last said (heartbeats) within ``listen_for`` seconds."""
+    beats: dict[str, tuple[Status, float]] = {}
+    wires: dict[str, Wires] = {}
+    lock = threading.Lock()
+
+    def on_status(key: str, payload: bytes) -> None:
+        try:
+            _, msg = decode(payload)
+        except MessageError:
+            return
+        with lock:
+            if isinstance(msg, Status):
+                beats[keys.last_chunk(key)] = (msg, time.monotonic())
+            elif isinstance(msg, Wires):
+                wires[msg.host] = msg
+
+    sub = bus.subscribe(keys.status(robot), on_status)  # type: ignore[attr-defined]
+    alive = {keys.last_chunk(k) for k in bus.alive(keys.alive(robot))}  # type: ignore[attr-defined]
+    time.sleep(listen_for)  # a window of heartbeats (every 0.2 s) to listen to: this is a sample, not a sync
+    alive |= {keys.last_chunk(k) for k in bus.alive(keys.alive(robot))}  # type: ignore[attr-defined]
+    sub.undeclare()
+    with lock:
+        names = alive | set(beats)
+        procs = {
+            n: ProcInfo(n, n in alive, beats[n][0] if n in beats else None, beats[n][1] if n in beats else 0.0)
+            for n in names
+        }
+        return procs, list(wires.values())
+
+
+def _fmt_age(started: float) -> str:
+    s = max(0, int(time.time() - started))
+    return f"{s // 3600}:{s % 3600 // 60:02d}:{s % 60:02d}"
+
+
+def render_ps(procs: dict[str, ProcInfo]) -> str:
+    lines = [f"{'MODULE':<18} {'NODE':<10} {'HOST':<14} {'PID':>7} {'UPTIME':>8} {'IN':>7} {'OUT':>7} {'DROPS':>6}  STATE"]
+    for name in sorted(procs):
+        p = procs[name]
+        st = p.status
+        if st is None:
+            lines.append(f"{name:<18} {'?':<10} {'?':<14} {'?':>7} {'?':>8} {'':>7} {'':>7} {'':>6}  no heartbeat")
+            continue
+        c = st.counters
+        state = st.state
+        if not p.alive:
+            state = "gone"
+        elif p.stale:
+            state = f"STALE ({state})"
+        lines.append(
+            f"{name:<18} {st.node:<10} {st.host[:14]:<14} {st.pid:>7} {_fmt_age(st.started):>8} "
+            f"{int(c.get('in', 0)):>7} {int(c.get('out', 0)):>7} {int(c.get('drops', 0)):>6}  {state}"
+        )
+    return "\n".join(lines)
+
+
+def render_wires(wires: list[Wires]) -> str:
+    lines = [f"{'WIRE (SINK)':<22} {'HOST':<8} {'IN CONTROL':<20} {'LEFT':>6} {'PASSED':>8} {'SUPPR':>7} {'INHIB':>7} {'DROPS':>6}"]
+    for w in sorted(wires, key=lambda w: w.host):
+        for row in w.rows:
+            sink, who, left, passed, sup, inh, drops = row
+            lines.append(
+                f"{sink!s:<22} {w.host:<8} {who or '-'!s:<20} {float(left):>6.2f} {int(passed):>8} {int(sup):>7} {int(inh):>7} {int(drops):>6}"
+            )
+    return "\n".join(lines)
+
+
+@errors
+def ps(
+    robot: Robot = "robot",
+    watch: Annotated[bool, typer.Option("--watch", "-w", help="Refresh every second until Ctrl-C.")] = False,
+    zenoh_config: ZenohConfig = None,
+    mode: Mode = None,
+    connect: Connect = None,
+    listen: Listen = None,
+) -> None:
+    """List the modules alive on the bus: host, pid, uptime, messages in/out, drops, state; stale ones too."""
+    bus = _client(zenoh_config, mode, connect, listen)
+    try:
+        while True:
+            procs, wires = snapshot(bus, robot)
+            out = render_ps(procs)
+            if wires:
+                out += "\n\n" + render_wires(wires)
+            if watch:
+                typer.echo("\x1b[2J\x1b[H" + out)
+            else:
+                typer.echo(out if procs else f"no subsume processes on robot {robot!r}")
+                return
+    except KeyboardInterrupt:
+        pass
+    finally:
+        bus.close()
+
+
+@errors
+def wires(
+    robot: Robot = "robot",
+    zenoh_config: ZenohConfig = None,
+    mode: Mode = None,
+    connect: Connect = None,
+    listen: Listen = None,
+) -> None:
+    """Per mediated wire: who is in control, how long their hold lasts, passed/suppressed/inhibited counts."""
+    bus = _client(zenoh_config, mode, connect, listen)
+    try:
+        _, ws = snapshot(bus, robot)
+        typer.echo(render_wires(ws) if ws else "no mediator is running")
+    finally:
+        bus.close()
+
+
+def _echo_key(target: str, robot: str, system: str | None) -> str:
+    if "/" in target:
+        return target
+    if target.count(".") != 1:
+        raise ConfigError(f"{target!r}: give MODULE.PORT (an output, or an input with --system) or a key", entry=target)
+    mod, port = target.split(".")
+    if system:
+        from .. import wiring
+
+        sysm = wiring.load(system, robot)
+        key = sysm.route(target)
+        if key:
+            return key
+    return keys.out(robot, mod, port)
+
+
+def _show(msg: Message) -> str:
+    return ", ".join(f"{f}={_short(getattr(msg, f))}" for f in msg._fields)
+
+
+def _short(v: object) -> str:
+    if isinstance(v, float):
+        return f"{v:.4g}"
+    if isinstance(v, tuple):
+        return "[" + " ".join(_short(x) for x in v) + "]"
+    return str(v)
+
+
+@errors
+def echo(
+    target: Annotated[str, typer.Argument(help="MODULE.PORT (with --system, an input shows what the sink gets) or a key.")],
+    system: Annotated[str | None, typer.Option("--system", "-s", help="Resolve inputs through this system's wiring.")] = None,
+    count: Annotated[int, typer.Option("--count", "-n", help="Stop after this many messages (0: forever).")] = 0,
+    robot: Robot = "robot",
+    zenoh_config: ZenohConfig = None,
+    mode: Mode = None,
+    connect: Connect = None,
+    listen: Listen = None,
+) -> None:
+    """Print the messages on a wire, decoded, with the module that sent each (who won it)."""
+    key = _echo_key(target, robot, system)
+    bus = _client(zenoh_config, mode, connect, listen)
+    done = threading.Event()
+    n = [0]
+
+    def on_msg(k: str, payload: bytes) -> None:
+        try:
+            h, msg = decode(payload)
+            line = f"{h.stamp:12.3f} {h.src:<12} #{h.seq:<6} {msg.kind}: {_show(msg)}"
+        except MessageError as err:
+            line = f"{'':12} {'?':<12} {'':7} MALFORMED ({err})"
+        typer.echo(line if "*" not in key else f"{k}  {line}")
+        n[0] += 1
+        if count and n[0] >= count:
+            done.set()
+
+    bus.subscribe(key, on_msg)
+    typer.echo(f"# {key}", err=True)
+    try:
+        while not done.wait(0.2):
+            pass
+    except KeyboardInterrupt:
+        pass
+    finally:
+        bus.close()
+
+
+SIGNALS = {"TERM": signal.SIGTERM, "KILL": signal.SIGKILL, "INT": signal.SIGINT, "STOP": signal.SIGSTOP, "CONT": signal.SIGCONT}
+
+
+def process_name(argv: list[str]) -> tuple[str, str] | None:
+    """(robot, process name) of a ``python -m subsume ...`` command line, or None."""
+    if "subsume" not in argv:
+        return None
+    rest = argv[argv.index("subsume") + 1 :]
+    if not rest:
+        return None
+    robot = rest[rest.index("--robot") + 1] if "--robot" in rest[:-1] else "robot"
+    cmd = rest[0]
+    if cmd == "node" and len(rest) > 1:
+        return robot, rest[1]
+    if cmd == "mediator":
+        host = rest[rest.index("--host") + 1] if "--host" in rest[:-1] else "robot"
+        return robot, f"mediator@{host}"
+    if cmd == "adapter":
+        return robot, "robot"
+    return None
+
+
+def find_local(robot: str, module: str) -> list[int]:
+    """PIDs of local subsume processes running ``module`` for ``robot`` (found even when frozen)."""
+    pids = []
+    for d in os.listdir("/proc"):
+        if not d.isdigit():
+            continue
+        try:
+            with open(f"/proc/{d}/cmdline", "rb") as f:
+                argv = [a.decode(errors="replace") for a in f.read().split(b"\0") if a]
+        except OSError:
+            continue
+        if process_name(argv) == (robot, module):
+            pids.append(int(d))
+    return pids
+
+
+def _signal_local(robot: str, module: str, sig: signal.Signals) -> int:
+    pids = find_local(robot, module)
+    if not pids:
+        raise ConfigError(
+            f"no local process runs {module!r} for robot {robot!r} (`subsume ps` shows where it runs)", entry=module
+        )
+    for pid in pids:
+        os.kill(pid, sig)
+    return pids[0]
+
+
+@errors
+def kill(
+    module: Annotated[str, typer.Argument(help="The module (process) to stop.")],
+    sig: Annotated[
+        str | None, typer.Option("--signal", help="Send a signal to the local process instead: KILL, TERM, INT, STOP, CONT.")
+    ] = None,
+    robot: Robot = "robot",
+    zenoh_config: ZenohConfig = None,
+    mode: Mode = None,
+    connect: Connect = None,
+    listen: Listen = None,
+) -> None:
+    """Stop a module wherever it runs (a control message it honours), or signal it with --signal."""
+    from ..bus.messages import Header, Signal, encode
+
+    if sig is not None and sig.upper().removeprefix("SIG") not in SIGNALS:
+        raise ConfigError(f"--signal {sig!r}: expected one of {', '.join(SIGNALS)}", entry="--signal")
+    bus = _client(zenoh_config, mode, connect, listen)
+    try:
+        if sig is None:
+            bus.put(keys.control(robot, module, "kill"), encode(Signal(0.0), Header("cli", 0, time.time())))
+            typer.echo(f"asked {module} to stop")
+        else:
+            s = SIGNALS[sig.upper().removeprefix("SIG")]
+            pid = _signal_local(robot, module, s)
+            typer.echo(f"sent SIG{s.name.removeprefix('SIG')} to {module} (pid {pid})")
+    finally:
+        bus.close()
+
+
+@errors
+def pause(
+    module: Annotated[str, typer.Argument(help="The module to freeze (SIGSTOP): a hung process, not a dead one.")],
+    robot: Robot = "robot",
+) -> None:
+    """Freeze a local module process (SIGSTOP)."""
+    pid = _signal_local(robot, module, signal.SIGSTOP)
+    typer.echo(f"paused {module} (pid {pid})")
+
+
+@errors
+def resume(
+    module: Annotated[str, typer.Argument(help="The module to thaw (SIGCONT).")],
+    robot: Robot = "robot",
+) -> None:
+    """Thaw a paused local module process (SIGCONT)."""
+    pid = _signal_local(robot, module, signal.SIGCONT)
+    typer.echo(f"resumed {module} (pid {pid})")

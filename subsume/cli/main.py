@@ -1,0 +1,73 @@
+"""The ``subsume`` command: start, inspect, break and measure a subsumption robot."""
+
+from __future__ import annotations
+
+from typing import Annotated
+
+import typer
+
+from . import inspect, processes, systems, up
+from .common import Connect, Listen, Mode, Robot, ZenohConfig, errors, settings
+
+app = typer.Typer(
+    name="subsume",
+    help="Brooks & Connell's subsumption architecture: every module its own process on Eclipse Zenoh.",
+    no_args_is_help=True,
+    add_completion=False,
+    pretty_exceptions_enable=False,
+)
+
+app.command(rich_help_panel="Run")(up.up)
+app.command(rich_help_panel="Processes")(processes.node)
+app.command(rich_help_panel="Processes")(processes.mediator)
+app.command(rich_help_panel="Processes")(processes.adapter)
+app.command(rich_help_panel="Processes")(processes.router)
+app.command(rich_help_panel="Inspect")(inspect.ps)
+app.command(rich_help_panel="Inspect")(inspect.wires)
+app.command(rich_help_panel="Inspect")(inspect.echo)
+app.command(rich_help_panel="Faults")(inspect.kill)
+app.command(rich_help_panel="Faults")(inspect.pause)
+app.command(rich_help_panel="Faults")(inspect.resume)
+app.command(rich_help_panel="Systems")(systems.check)
+app.command(rich_help_panel="Systems")(systems.graph)
+app.command(rich_help_panel="Systems")(systems.systems)
+
+sim_app = typer.Typer(help="Run control systems in the simulator, score and plot the runs.", no_args_is_help=True)
+app.add_typer(sim_app, name="sim", rich_help_panel="Run")
+
+
+@sim_app.command("run")
+@errors
+def sim_run(
+    system: Annotated[str, typer.Option("--system", "-s", help="System name or wiring file.")] = "explore",
+    world: Annotated[str, typer.Option("--world", "-w", help="World name or file.")] = "suite",
+    duration: Annotated[float, typer.Option("--duration", "-d", help="Sim seconds to run.")] = 300.0,
+    seed: Annotated[int, typer.Option("--seed")] = 0,
+    speed: Annotated[float, typer.Option("--speed", help="Sim seconds per wall second.")] = 1.0,
+    report: Annotated[str | None, typer.Option("--report", help="Write the JSON report here.")] = "report.json",
+    plot: Annotated[str | None, typer.Option("--plot", help="Write the Figure-9-style plot here (PNG).")] = "run.png",
+    noise: Annotated[bool, typer.Option("--noise/--no-noise", help="Seeded sonar and odometry noise.")] = True,
+    port: Annotated[int, typer.Option("--port", help="Port of the embedded router; 0 picks a free one.")] = 0,
+    logs: Annotated[str | None, typer.Option("--logs", help="Write each process's log to DIR/<name>.log.")] = None,
+    robot: Robot = "robot",
+    zenoh_config: ZenohConfig = None,
+    mode: Mode = None,
+    connect: Connect = None,
+    listen: Listen = None,
+) -> None:
+    """Start the bus, the simulated robot, the mediator and every module; run headless; report and plot."""
+    if not duration > 0:
+        raise typer.BadParameter("must be > 0", param_hint="--duration")
+    if not 0 < speed < 1e4:
+        raise typer.BadParameter("must be > 0", param_hint="--speed")
+    opts = up.Options(system, robot, [], None, port or up.free_port(), "sim", world, seed, speed, duration,
+                      noise=noise, log_dir=logs)
+    rep = up.run_sim(opts, settings(zenoh_config, mode, connect, listen), report, plot)
+    keys = ("collisions", "min_clearance_m", "path_length_m", "rooms_visited", "door_passages", "coverage",
+            "sim_time_s", "wall_time_s")
+    for k in keys:
+        typer.echo(f"  {k:<18} {rep[k]}")
+    if report:
+        typer.echo(f"report: {report}")
+    if plot:
+        typer.echo(f"plot:   {plot}")

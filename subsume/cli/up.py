@@ -1,0 +1,302 @@
+"""``subsume up`` and ``subsume sim run``: start a control system, each module its own process.
+
+Start order, each step awaited on liveliness (never a sleep): the embedded router, the mediator of
+each host, every module, and last the hardware adapter — so the robot only moves once the whole
+system that drives it is listening. Stop order is the reverse: the modules first (the adapter's
+watchdog then stops the motors), the adapter (which commands zero velocity as it closes), the
+mediators, the router.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import socket
+import sys
+import tempfile
+import threading
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Annotated
+
+import typer
+
+from .. import wiring
+from ..bus import config as busconfig
+from ..bus import keys
+from ..bus.config import BusSettings
+from ..errors import BusError, ConfigError
+from ..launch import Launcher, wait_alive
+from .common import Connect, Listen, Mode, Robot, ZenohConfig, errors, settings
+
+
+def _port_free(port: int) -> bool:
+    with socket.socket() as s:
+        s.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
+        try:
+            s.bind(("127.0.0.1", port))
+        except OSError:
+            return False
+    return True
+
+
+def free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return int(s.getsockname()[1])
+
+
+def _wait_listening(port: int, timeout: float, launcher: Launcher) -> None:
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        if launcher.exited():
+            raise BusError(f"the embedded router exited at start (see its log); is port {port} free?")
+        try:
+            with socket.create_connection(("127.0.0.1", port), timeout=0.2):
+                return
+        except OSError:
+            time.sleep(0.02)  # polling a TCP port: there is no event to await here
+    raise BusError(f"the embedded router did not listen on port {port} within {timeout:.0f} s")
+
+
+@dataclass
+class Options:
+    system: str
+    robot: str = "robot"
+    hosts: list[str] = field(default_factory=list)  # empty: all
+    router: bool | None = None  # None: start one when no bus was configured
+    port: int = busconfig.DEFAULT_PORT
+    backend: str = "sim"
+    world: str = "suite"
+    seed: int = 0
+    speed: float = 1.0
+    duration: float | None = None
+    track: str | None = None
+    clock: str = "auto"
+    noise: bool = True
+    log_dir: str | None = None
+
+
+class Stack:
+    """A running system: the launcher, its bus client, and what it started."""
+
+    def __init__(self, opts: Options, bus_settings: BusSettings) -> None:
+        self.opts = opts
+        self.system = wiring.load(opts.system, opts.robot)
+        self.file = self.system.files[-1]
+        self.settings = bus_settings
+        hosts = opts.hosts or self.system.hosts()
+        self.modules = [
+            m for m, spec in self.system.modules.items() if m != wiring.ROBOT and spec.host in hosts
+        ]
+        self.mediator_hosts = [h for h in hosts if self.system.mediated_inputs(h)]
+        self.run_adapter = self.system.modules[wiring.ROBOT].host in hosts
+        start_router = opts.router
+        if start_router is None:
+            start_router = not (bus_settings.config_file or bus_settings.connect)
+        self.start_router = start_router
+        if start_router:
+            if not _port_free(opts.port):
+                raise ConfigError(
+                    f"port {opts.port} on 127.0.0.1 is taken (another `subsume up`?): pass --port, or --no-router "
+                    "to join the bus that is already there",
+                    entry="--port",
+                )
+            self.settings.connect = [f"tcp/127.0.0.1:{opts.port}"]
+        env = {"SUBSUME_CLOCK": opts.clock}
+        self.launcher = Launcher(self.settings, opts.robot, log_dir=opts.log_dir, env=env)
+        self.bus = None
+        self.stopping = threading.Event()
+
+    def common(self) -> list[str]:
+        return ["--system", self.file, "--robot", self.opts.robot]
+
+    def start(self, echo: bool = True) -> None:
+        from ..bus.session import Bus
+
+        t0 = time.monotonic()
+        L = self.launcher
+        if self.start_router:
+            L.spawn("router", ["router", "--listen", f"tcp/127.0.0.1:{self.opts.port}"])
+            _wait_listening(self.opts.port, 10.0, L)
+        client = BusSettings(self.settings.config_file, "client" if not self.settings.config_file else None, list(self.settings.connect))
+        self.bus = Bus.open(client)
+        first = [f"mediator@{h}" for h in self.mediator_hosts]
+        for h in self.mediator_hosts:
+            L.spawn(f"mediator@{h}", ["mediator", *self.common(), "--host", h])
+        for m in self.modules:
+            L.spawn(m, ["node", m, *self.common()])
+        want = first + self.modules
+        self._await(want, 30.0)
+        if self.run_adapter:
+            args = ["adapter", *self.common(), "--backend", self.opts.backend, "--world", self.opts.world,
+                    "--seed", str(self.opts.seed), "--speed", str(self.opts.speed)]
+            if not self.opts.noise:
+                args.append("--no-noise")
+            if self.opts.duration is not None:
+                args += ["--duration", str(self.opts.duration)]
+            if self.opts.track:
+                args += ["--track", self.opts.track]
+            L.spawn("robot", args)
+            self._await(["robot"], 30.0)
+        if echo:
+            n = len(want) + int(self.run_adapter)
+            typer.echo(f"{self.system.name}: {n} processes alive in {time.monotonic() - t0:.2f} s", err=True)
+
+    def _await(self, names: list[str], timeout: float) -> None:
+        seen = wait_alive(self.bus, self.opts.robot, names, timeout, stop=lambda: bool(self.launcher.exited()))
+        missing = [n for n in names if n not in seen]
+        dead = self.launcher.exited()
+        if dead or missing:
+            self.stop()
+            what = ", ".join(f"{n} (exit {rc})" for n, rc in dead) or ", ".join(missing)
+            hint = f" (logs in {self.opts.log_dir})" if self.opts.log_dir else " (rerun with --logs DIR to see why)"
+            raise BusError(f"did not come up: {what}{hint}")
+
+    def stop(self) -> dict[str, int | None]:
+        self.stopping.set()
+        L = self.launcher
+        codes: dict[str, int | None] = {}
+        # modules first, then the adapter (zero velocity as it closes), mediators, router last
+        mods = [n for n in L.children if n not in ("robot", "router") and not n.startswith("mediator@")]
+        for group in (mods, ["robot"], [n for n in L.children if n.startswith("mediator@")], ["router"]):
+            codes.update(L.stop_many(group))
+        if self.bus is not None:
+            self.bus.close()
+            self.bus = None
+        return codes
+
+
+def _progress(bus: object, robot: str, duration: float, stop: threading.Event) -> None:
+    """A progress bar on stderr, driven by the simulator's clock."""
+    from ..bus.clock import BusClock
+
+    clock = BusClock("sim")
+    bus.subscribe(keys.clock(robot), clock.on_payload)  # type: ignore[attr-defined]
+    t0 = time.monotonic()
+    tty = sys.stderr.isatty()
+    last = -1
+    while not stop.wait(0.5 if tty else 5.0):
+        t = clock.now() if clock.simulated else 0.0
+        frac = min(1.0, t / duration) if duration else 0.0
+        pct = int(frac * 100)
+        if tty:
+            bar = "#" * int(frac * 30)
+            sys.stderr.write(f"\r  sim {t:7.1f}/{duration:.0f} s [{bar:<30}] {pct:3d}%  wall {time.monotonic() - t0:5.1f} s")
+            sys.stderr.flush()
+        elif pct // 10 != last:
+            last = pct // 10
+            sys.stderr.write(f"  sim {t:7.1f}/{duration:.0f} s ({pct}%), wall {time.monotonic() - t0:.1f} s\n")
+    if tty:
+        sys.stderr.write("\n")
+
+
+def run_sim(opts: Options, bus_settings: BusSettings, report: str | None, plot: str | None, progress: bool = True) -> dict[str, object]:
+    """Start everything, run for ``opts.duration`` sim seconds, stop everything, score the run."""
+    from ..sim import plot as simplot
+    from ..sim import score, world
+
+    w = world.load(opts.world)  # fail on a bad world before starting anything
+    tmpdir = None
+    if not opts.track:
+        tmpdir = tempfile.mkdtemp(prefix="subsume-")
+        opts.track = os.path.join(tmpdir, "track.json")
+    opts.clock = "sim"
+    stack = Stack(opts, bus_settings)
+    stop = threading.Event()
+    prev = {s: signal.getsignal(s) for s in (signal.SIGINT, signal.SIGTERM)}
+    for s in prev:
+        signal.signal(s, lambda *_: stop.set())
+    alive_at_end: list[str] = []
+    try:
+        stack.start()
+        pt = None
+        if progress and opts.duration:
+            pt = threading.Thread(target=_progress, args=(stack.bus, opts.robot, opts.duration, stop), daemon=True)
+            pt.start()
+        while not stop.is_set():
+            robot = stack.launcher.children.get("robot")
+            if robot is None or robot.proc.poll() is not None:
+                break
+            stop.wait(0.2)
+        alive_at_end = sorted(n for n, c in stack.launcher.children.items() if c.proc.poll() is None and n != "router")
+        stop.set()
+        if pt is not None:
+            pt.join(2.0)
+    finally:
+        codes = stack.stop()
+        for s, h in prev.items():
+            signal.signal(s, h)
+    track_path = Path(opts.track)
+    if not track_path.is_file():
+        raise BusError("the simulation left no track (the adapter failed; rerun with --logs DIR)")
+    track = json.loads(track_path.read_text())
+    rep = score.score(w, track)
+    rep["system"] = stack.system.name
+    rep["seed"] = opts.seed
+    rep["modules_alive_at_end"] = alive_at_end
+    rep["exit_codes"] = codes
+    if report:
+        Path(report).write_text(json.dumps(rep, indent=2))
+    if plot:
+        title = f"{stack.system.name} in {w.name}, seed {opts.seed}, {rep['sim_time_s']:.0f} s"
+        simplot.save(plot, [(w, track, title)])
+    return rep
+
+
+SystemArg = Annotated[str, typer.Argument(help="System name (see `subsume systems`) or wiring file.")]
+Host = Annotated[list[str] | None, typer.Option("--host", help="Start only the modules of this host (repeatable).")]
+RouterOpt = Annotated[
+    bool | None, typer.Option("--router/--no-router", help="Start the embedded router (default: unless a bus is configured).")
+]
+Port = Annotated[int, typer.Option("--port", help="Port of the embedded router on 127.0.0.1.")]
+Logs = Annotated[str | None, typer.Option("--logs", help="Write each process's log to DIR/<name>.log.")]
+
+
+@errors
+def up(
+    system: SystemArg = "explore",
+    world: Annotated[str, typer.Option("--world", "-w", help="World of the sim backend.")] = "suite",
+    backend: Annotated[str, typer.Option("--backend", "-b", help="Hardware backend.")] = "sim",
+    seed: Annotated[int, typer.Option("--seed")] = 0,
+    speed: Annotated[float, typer.Option("--speed", help="Sim seconds per wall second.")] = 1.0,
+    host: Host = None,
+    router: RouterOpt = None,
+    port: Port = busconfig.DEFAULT_PORT,
+    logs: Logs = None,
+    robot: Robot = "robot",
+    zenoh_config: ZenohConfig = None,
+    mode: Mode = None,
+    connect: Connect = None,
+    listen: Listen = None,
+) -> None:
+    """Start a control system — router, mediator, every module, the adapter — until Ctrl-C."""
+    from .inspect import render_ps, render_wires, snapshot
+
+    opts = Options(system, robot, host or [], router, port, backend, world, seed, speed, log_dir=logs)
+    stack = Stack(opts, settings(zenoh_config, mode, connect, listen))
+    stop = threading.Event()
+    for s in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(s, lambda *_: stop.set())
+    failed: list[str] = []
+    try:
+        stack.start()
+        typer.echo("Ctrl-C stops everything; `subsume ps`, `subsume kill MODULE` from another terminal.", err=True)
+        reported: set[str] = set()
+        while not stop.wait(1.0):
+            for name, rc in stack.launcher.exited():
+                if name not in reported:
+                    reported.add(name)
+                    if rc not in (0, -signal.SIGTERM):
+                        failed.append(name)
+                    typer.echo(f"{name} exited ({rc}); the layers above it degrade, the rest runs on", err=True)
+            if sys.stderr.isatty() and stack.bus is not None:
+                procs, ws = snapshot(stack.bus, robot, 0.3)
+                sys.stderr.write("\x1b[2J\x1b[H" + render_ps(procs) + "\n\n" + render_wires(ws) + "\n")
+    finally:
+        stack.stop()
+    if failed:
+        typer.echo(f"failed: {', '.join(failed)}", err=True)
+        raise typer.Exit(1)

@@ -1,0 +1,140 @@
+"""Starting and stopping subsume processes: the launcher behind ``subsume up`` and ``subsume sim run``.
+
+Every child is a ``python -m subsume ...`` process in its own session (so a terminal's Ctrl-C reaches
+only the launcher, which then stops the children in order), with the kernel told to SIGTERM it if the
+launcher itself dies: no orphans, even after a SIGKILL of the launcher.
+"""
+
+from __future__ import annotations
+
+import ctypes
+import os
+import signal
+import subprocess
+import sys
+import threading
+import time
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
+
+from .bus import keys
+from .bus.config import BusSettings
+
+PR_SET_PDEATHSIG = 1
+
+
+def _die_with_parent() -> None:
+    try:
+        libc = ctypes.CDLL("libc.so.6", use_errno=True)
+        libc.prctl(PR_SET_PDEATHSIG, signal.SIGTERM)
+    except OSError:
+        pass
+
+
+@dataclass
+class Child:
+    name: str
+    argv: list[str]
+    proc: subprocess.Popen[bytes]
+    started: float = field(default_factory=time.monotonic)
+    restarts: int = 0
+
+
+class Launcher:
+    def __init__(self, settings: BusSettings, robot: str, *, log_dir: str | None = None, env: dict[str, str] | None = None) -> None:
+        self.settings = settings
+        self.robot = robot
+        self.children: dict[str, Child] = {}
+        self.log_dir = log_dir
+        self.env = dict(os.environ)
+        self.env.update(settings.as_env())
+        self.env.update(env or {})
+        self.env.setdefault("PYTHONUNBUFFERED", "1")
+        self._lock = threading.Lock()
+
+    def spawn(self, name: str, args: Sequence[str]) -> Child:
+        argv = [sys.executable, "-m", "subsume", *args]
+        out: int | object = subprocess.DEVNULL
+        if self.log_dir:
+            os.makedirs(self.log_dir, exist_ok=True)
+            out = open(os.path.join(self.log_dir, f"{name}.log"), "ab")  # noqa: SIM115 - owned by the child
+        proc = subprocess.Popen(
+            argv,
+            env=self.env,
+            stdin=subprocess.DEVNULL,
+            stdout=out,  # type: ignore[arg-type]
+            stderr=subprocess.STDOUT,
+            start_new_session=True,
+            preexec_fn=_die_with_parent,  # noqa: PLW1509 - only async-signal-safe work inside
+        )
+        if hasattr(out, "close"):
+            out.close()  # type: ignore[union-attr]
+        child = Child(name, argv, proc)
+        with self._lock:
+            self.children[name] = child
+        return child
+
+    def exited(self) -> list[tuple[str, int]]:
+        """Children that have exited since they were started: (name, return code)."""
+        with self._lock:
+            return [(n, c.proc.returncode) for n, c in self.children.items() if c.proc.poll() is not None]
+
+    def stop(self, name: str, timeout: float = 3.0) -> int | None:
+        child = self.children.get(name)
+        if child is None:
+            return None
+        return _terminate([child], timeout)[0]
+
+    def stop_many(self, names: Sequence[str], timeout: float = 3.0) -> dict[str, int | None]:
+        """SIGTERM these children together; SIGKILL any still alive after ``timeout``."""
+        with self._lock:
+            kids = [self.children[n] for n in names if n in self.children]
+        return {c.name: rc for c, rc in zip(kids, _terminate(kids, timeout), strict=True)}
+
+
+def _terminate(children: list[Child], timeout: float) -> list[int | None]:
+    for c in children:
+        if c.proc.poll() is None:
+            try:
+                os.killpg(c.proc.pid, signal.SIGTERM)
+            except ProcessLookupError:
+                pass
+    deadline = time.monotonic() + timeout
+    for c in children:
+        try:
+            c.proc.wait(max(0.0, deadline - time.monotonic()))
+        except subprocess.TimeoutExpired:
+            try:
+                os.killpg(c.proc.pid, signal.SIGKILL)
+            except ProcessLookupError:
+                pass
+            c.proc.wait()
+    return [c.proc.returncode for c in children]
+
+
+def wait_alive(bus: object, robot: str, names: Sequence[str], timeout: float, stop: Callable[[], bool] | None = None) -> set[str]:
+    """Block until liveliness tokens of all ``names`` are seen (or timeout); return those seen."""
+    seen: set[str] = set()
+    want = set(names)
+    ev = threading.Event()
+
+    def on_alive(key: str, alive: bool) -> None:
+        name = keys.last_chunk(key)
+        if alive:
+            seen.add(name)
+        else:
+            seen.discard(name)
+        if want <= seen:
+            ev.set()
+
+    sub = bus.watch_alive(keys.alive(robot), on_alive)  # type: ignore[attr-defined]
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline and not ev.is_set():
+        if stop is not None and stop():
+            break
+        ev.wait(0.05)
+    try:
+        sub.undeclare()
+    except Exception:  # noqa: BLE001 - best effort: the session may be closing
+        pass
+    return set(seen) & want
