@@ -21,8 +21,12 @@ import os
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from ..errors import ConfigError
+
+if TYPE_CHECKING:
+    import zenoh
 
 DEFAULT_PORT = 7447
 DEFAULT_ROUTER = f"tcp/127.0.0.1:{DEFAULT_PORT}"
@@ -86,7 +90,7 @@ def resolve(
     return s
 
 
-def build(settings: BusSettings) -> object:
+def build(settings: BusSettings) -> zenoh.Config:
     """Turn settings into a ``zenoh.Config``; a bad file or endpoint is a ConfigError naming it."""
     import zenoh
 
@@ -116,11 +120,11 @@ def build(settings: BusSettings) -> object:
     return cfg
 
 
-def _insert(cfg: object, key: str, value: object) -> None:
-    cfg.insert_json5(key, json.dumps(value))  # type: ignore[attr-defined]
+def _insert(cfg: zenoh.Config, key: str, value: object) -> None:
+    cfg.insert_json5(key, json.dumps(value))
 
 
-def router_config(listen: Sequence[str], config_file: str | None = None) -> object:
+def router_config(listen: Sequence[str], config_file: str | None = None) -> zenoh.Config:
     """Config of the embedded router: listen on loopback only, no scouting."""
     import zenoh
 

@@ -31,9 +31,7 @@ CONTROL_COMMANDS = ("reset", "inhibit", "kill")
 def check_name(name: str, what: str = "name") -> str:
     """Robot, module and port names become key chunks: keep them to letters, digits and ``_.-@``."""
     if not _NAME.match(name):
-        raise ConfigError(
-            f"{what} {name!r} is not usable in a key: use 1-64 letters, digits, '_', '.', '-' or '@'"
-        )
+        raise ConfigError(f"{what} {name!r} is not usable in a key: use 1-64 letters, digits, '_', '.', '-' or '@'")
     return name
 
 

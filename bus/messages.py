@@ -149,13 +149,15 @@ class Message:
 
 
 KINDS: dict[str, type[Message]] = {}
+M = typing.TypeVar("M", bound=Message)
 
 
-def message(kind: str) -> Callable[[type[Message]], type[Message]]:
+@typing.dataclass_transform(frozen_default=True, field_specifiers=(dataclasses.field, rng))
+def message(kind: str) -> Callable[[type[M]], type[M]]:
     """Register a message class under ``kind`` and derive its validators from its annotations."""
 
-    def wrap(cls: type[Message]) -> type[Message]:
-        dc = dataclass(frozen=True, slots=True)(cls)
+    def wrap(cls: type[M]) -> type[M]:
+        dc: Any = dataclass(frozen=True, slots=True)(cls)
         hints = typing.get_type_hints(dc)
         validators = []
         names = []

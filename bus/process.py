@@ -114,9 +114,7 @@ class BusProcess:
         if not force and now < self._next_beat:
             return
         self._next_beat = now + HEARTBEAT
-        st = Status(
-            self.name, self.node, hostname(), os.getpid(), self.started, self.state(), dict(self.counters)
-        )
+        st = Status(self.name, self.node, hostname(), os.getpid(), self.started, self.state(), dict(self.counters))
         self._status_pub.put(encode(st, self._header("status", self.clock.now())))
 
     def _header(self, port: str, stamp: float) -> Header:

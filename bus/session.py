@@ -5,6 +5,7 @@ Callbacks never raise into Zenoh: a handler that fails is logged (rate-limited) 
 
 from __future__ import annotations
 
+import contextlib
 import logging
 import threading
 import time
@@ -62,10 +63,8 @@ class Publisher:
             _ratelog.warning(f"put:{self._pub.key_expr}", "put on %s failed: %s", self._pub.key_expr, err)
 
     def close(self) -> None:
-        try:
+        with contextlib.suppress(zenoh.ZError):
             self._pub.undeclare()
-        except zenoh.ZError:
-            pass
 
 
 class Bus:
@@ -166,12 +165,8 @@ class Bus:
 
     def close(self) -> None:
         for obj in reversed(self._keep):
-            try:
+            with contextlib.suppress(zenoh.ZError, AttributeError):
                 obj.undeclare()
-            except (zenoh.ZError, AttributeError):
-                pass
         self._keep.clear()
-        try:
+        with contextlib.suppress(zenoh.ZError):
             self._session.close()
-        except zenoh.ZError:
-            pass

@@ -28,7 +28,7 @@ from pathlib import Path
 from ..bus import keys
 from ..bus.config import BusSettings
 from ..bus.mediation import SeqFilter
-from ..bus.messages import Bump, Clock, EStop, Encoders, Odometry, Sonar, Velocity, decode
+from ..bus.messages import Bump, Clock, Encoders, EStop, Odometry, Sonar, Velocity, decode
 from ..bus.process import BusProcess
 from ..errors import MessageError
 from .base import MotorBase

@@ -79,10 +79,16 @@ class MotorBase(ABC):
     def poll(self, dt: float) -> Readings | None:
         """Advance by ``dt`` seconds (a simulator) or collect what arrived (a device)."""
 
-    def _close(self) -> None:
+    def _close(self) -> None:  # noqa: B027 - optional hook: most backends have nothing to release
         """Release the device (the motors are already stopped)."""
 
     def health(self) -> dict[str, float]:
         """Counters for the heartbeat."""
         c = self.counters
-        return {"commands": c.commands, "clamped": c.clamped, "rejected": c.rejected, "hw_errors": c.errors, **c.extra}
+        return {
+            "commands": c.commands,
+            "clamped": c.clamped,
+            "rejected": c.rejected,
+            "hw_errors": c.errors,
+            **c.extra,
+        }

@@ -30,10 +30,9 @@ class Look(Module):
         if self.state != "looking":
             return {}
         cand = ports.fresh("freeway", Goal, now, 0.2)
-        if cand is not None and ports.age("freeway", now) <= now - self.since + 0.2:
-            if cand.distance >= self.p.min_distance:
-                self.state = NIL
-                return {"goal": Goal(cand.angle, cand.distance - self.p.margin)}
+        if cand is not None and cand.distance >= self.p.min_distance:
+            self.state = NIL
+            return {"goal": Goal(cand.angle, cand.distance - self.p.margin)}
         if now - self.since > self.p.wait:
             self.state = NIL
         return {}

@@ -95,7 +95,7 @@ class Module:
 
     inputs: ClassVar[Mapping[str, type[Message]]] = {}
     outputs: ClassVar[Mapping[str, type[Message]]] = {}
-    period: ClassVar[float | None] = None
+    period: float | None = None
 
     @dataclass
     class Params:

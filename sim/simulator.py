@@ -167,7 +167,7 @@ class Simulator:
 
     @property
     def encoders(self) -> tuple[int, int]:
-        return (int(round(self._ticks[0])), int(round(self._ticks[1])))
+        return (round(self._ticks[0]), round(self._ticks[1]))
 
     def segments(self) -> np.ndarray:
         """All segments sonars can see now: static walls plus the movers' current outlines."""

@@ -33,6 +33,7 @@ Doors are gaps between wall polylines; the ``[[door]]`` entries only name them f
 
 from __future__ import annotations
 
+import itertools
 import math
 import tomllib
 from dataclasses import dataclass, field
@@ -71,13 +72,13 @@ class Mover:
         """Where the mover is at sim time ``t`` (it waits at the first point until ``start``)."""
         d = max(0.0, t - self.start) * self.speed
         pts = list(self.path) + ([self.path[0]] if self.loop else [])
-        seglens = [math.dist(a, b) for a, b in zip(pts, pts[1:], strict=False)]
+        seglens = [math.dist(a, b) for a, b in itertools.pairwise(pts)]
         total = sum(seglens)
         if total <= 0:
             return pts[0]
         if self.loop:
             d %= total
-        for (a, b), L in zip(zip(pts, pts[1:], strict=False), seglens, strict=True):
+        for (a, b), L in zip(itertools.pairwise(pts), seglens, strict=True):
             if d <= L and L > 0:
                 f = d / L
                 return (a[0] + f * (b[0] - a[0]), a[1] + f * (b[1] - a[1]))
@@ -210,12 +211,18 @@ def parse(data: dict[str, Any], f: str = "<world>") -> World:
     )
     for i, t in enumerate(_tables(data, "wall", f)):
         pts = _points(t.get("points"), f, f"wall[{i}].points", 2)
-        w.walls += [(a, b) for a, b in zip(pts, pts[1:], strict=False) if a != b]
+        w.walls += [(a, b) for a, b in itertools.pairwise(pts) if a != b]
     for i, t in enumerate(_tables(data, "box", f)):
         size = _point(t.get("size"), f, f"box[{i}].size")
         if min(size) <= 0:
             raise ConfigError("sizes must be > 0", file=f, entry=f"box[{i}].size")
-        w.boxes.append(Box(_point(t.get("center"), f, f"box[{i}].center"), size, _num(t.get("angle", 0.0), f, f"box[{i}].angle")))
+        w.boxes.append(
+            Box(
+                _point(t.get("center"), f, f"box[{i}].center"),
+                size,
+                _num(t.get("angle", 0.0), f, f"box[{i}].angle"),
+            )
+        )
     for i, t in enumerate(_tables(data, "mover", f)):
         e = f"mover[{i}]"
         size = _point(t.get("size"), f, f"{e}.size")

@@ -77,7 +77,13 @@ def svg(system: System) -> str:
         x, y = pos[key]
         return (x + BOX_W, y + BOX_H / 2) if side == "out" else (x, y + BOX_H / 2)
 
-    def line(a: tuple[float, float], b: tuple[float, float], label: str = "", arrow: bool = True, dash: bool = False) -> None:
+    def line(
+        a: tuple[float, float],
+        b: tuple[float, float],
+        label: str = "",
+        arrow: bool = True,
+        dash: bool = False,
+    ) -> None:
         mx = (a[0] + b[0]) / 2
         d = f"M{a[0]:.1f},{a[1]:.1f} C{mx:.1f},{a[1]:.1f} {mx:.1f},{b[1]:.1f} {b[0]:.1f},{b[1]:.1f}"
         extra = ' stroke-dasharray="4,3"' if dash else ""
@@ -107,8 +113,8 @@ def svg(system: System) -> str:
             for k, s in enumerate(inp.suppressors):
                 c = (sx + 26 * k, b[1])
                 node(c, "S", s.T)
-                src = anchor(s.by.split(".")[0], "out")
-                line(src, (c[0], c[1] - 9), s.by.split(".")[1])
+                by = anchor(s.by.split(".")[0], "out")
+                line(by, (c[0], c[1] - 9), s.by.split(".")[1])
             line((b[0] - 26 + 9, b[1]), b, "", arrow=True)
         elif inp.original:
             line(anchor(inp.original.split(".")[0], "out"), b, dport)
@@ -122,9 +128,9 @@ def svg(system: System) -> str:
         a = anchor(r.by.split(".")[0], "out")
         x, y = pos[r.module]
         line(a, (x + BOX_W / 2, y + BOX_H), "reset", dash=True)
-    for name, (x, y) in pos.items():
-        label = name.split(":")[0]
-        fill = "#f2f2f2" if name.startswith(ROBOT) else "white"
+    for box, (x, y) in pos.items():
+        label = box.split(":")[0]
+        fill = "#f2f2f2" if box.startswith(ROBOT) else "white"
         out.append(f'<rect x="{x}" y="{y}" width="{BOX_W}" height="{BOX_H}" rx="3" fill="{fill}" stroke="black"/>')
         out.append(f'<text x="{x + BOX_W / 2}" y="{y + BOX_H / 2 + 4}" text-anchor="middle">{escape(label)}</text>')
     for i, layer in enumerate(system.layers):

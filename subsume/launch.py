@@ -7,6 +7,7 @@ launcher itself dies: no orphans, even after a SIGKILL of the launcher.
 
 from __future__ import annotations
 
+import contextlib
 import ctypes
 import os
 import signal
@@ -41,7 +42,14 @@ class Child:
 
 
 class Launcher:
-    def __init__(self, settings: BusSettings, robot: str, *, log_dir: str | None = None, env: dict[str, str] | None = None) -> None:
+    def __init__(
+        self,
+        settings: BusSettings,
+        robot: str,
+        *,
+        log_dir: str | None = None,
+        env: dict[str, str] | None = None,
+    ) -> None:
         self.settings = settings
         self.robot = robot
         self.children: dict[str, Child] = {}
@@ -65,10 +73,10 @@ class Launcher:
             stdout=out,  # type: ignore[arg-type]
             stderr=subprocess.STDOUT,
             start_new_session=True,
-            preexec_fn=_die_with_parent,  # noqa: PLW1509 - only async-signal-safe work inside
+            preexec_fn=_die_with_parent,
         )
         if hasattr(out, "close"):
-            out.close()  # type: ignore[union-attr]
+            out.close()
         child = Child(name, argv, proc)
         with self._lock:
             self.children[name] = child
@@ -95,24 +103,22 @@ class Launcher:
 def _terminate(children: list[Child], timeout: float) -> list[int | None]:
     for c in children:
         if c.proc.poll() is None:
-            try:
+            with contextlib.suppress(ProcessLookupError):
                 os.killpg(c.proc.pid, signal.SIGTERM)
-            except ProcessLookupError:
-                pass
     deadline = time.monotonic() + timeout
     for c in children:
         try:
             c.proc.wait(max(0.0, deadline - time.monotonic()))
         except subprocess.TimeoutExpired:
-            try:
+            with contextlib.suppress(ProcessLookupError):
                 os.killpg(c.proc.pid, signal.SIGKILL)
-            except ProcessLookupError:
-                pass
             c.proc.wait()
     return [c.proc.returncode for c in children]
 
 
-def wait_alive(bus: object, robot: str, names: Sequence[str], timeout: float, stop: Callable[[], bool] | None = None) -> set[str]:
+def wait_alive(
+    bus: object, robot: str, names: Sequence[str], timeout: float, stop: Callable[[], bool] | None = None
+) -> set[str]:
     """Block until liveliness tokens of all ``names`` are seen (or timeout); return those seen."""
     seen: set[str] = set()
     want = set(names)
@@ -133,8 +139,6 @@ def wait_alive(bus: object, robot: str, names: Sequence[str], timeout: float, st
         if stop is not None and stop():
             break
         ev.wait(0.05)
-    try:
+    with contextlib.suppress(Exception):
         sub.undeclare()
-    except Exception:  # noqa: BLE001 - best effort: the session may be closing
-        pass
     return set(seen) & want

@@ -209,9 +209,7 @@ def load(name: str, robot: str = "robot") -> System:
     try:
         path = find(name)
     except FileNotFoundError:
-        raise ConfigError(
-            f"no system {name!r}; known systems: {', '.join(available())}", entry=name
-        ) from None
+        raise ConfigError(f"no system {name!r}; known systems: {', '.join(available())}", entry=name) from None
     builder = _Builder(robot)
     builder.add_file(path, [])
     return builder.finish(path.stem)
@@ -327,6 +325,8 @@ class _Builder:
                 if k not in ("node", "params", "host", "restart"):
                     raise ConfigError(f"unknown key {k!r} (node, params, host, restart)", file=f, entry=entry)
             node = spec.get("node", name)
+            if not isinstance(node, str):
+                raise ConfigError("node must be a node name", file=f, entry=f"{entry}.node")
             try:
                 cls = load_node(node)
             except ConfigError as err:
@@ -382,7 +382,9 @@ class _Builder:
             sink, ktype = self._port(s, "input", f, f"{entry}.to[{j}]")
             if ktype is not stype:
                 raise ConfigError(
-                    f"{src} sends {stype.kind} but {sink} takes {ktype.kind}", file=f, entry=f"{entry}.to[{j}]"
+                    f"{src} sends {stype.kind} but {sink} takes {ktype.kind}",
+                    file=f,
+                    entry=f"{entry}.to[{j}]",
                 )
             inp = self.inputs.setdefault(sink, Input(sink, ktype))
             if inp.original is not None:

@@ -17,7 +17,8 @@ from ..errors import BusError, ConfigError, SubsumeError
 F = TypeVar("F", bound=Callable[..., Any])
 
 Robot = Annotated[
-    str, typer.Option("--robot", "-r", envvar="SUBSUME_ROBOT", help="Robot name: the key namespace subsume/<robot>/…")
+    str,
+    typer.Option("--robot", "-r", envvar="SUBSUME_ROBOT", help="Robot name: the key namespace subsume/<robot>/…"),
 ]
 ZenohConfig = Annotated[
     str | None,
@@ -30,7 +31,9 @@ Connect = Annotated[
 Listen = Annotated[list[str] | None, typer.Option("--listen", "-l", help="Zenoh endpoint to listen on (repeatable).")]
 
 
-def settings(zenoh_config: str | None, mode: str | None, connect: list[str] | None, listen: list[str] | None) -> config.BusSettings:
+def settings(
+    zenoh_config: str | None, mode: str | None, connect: list[str] | None, listen: list[str] | None
+) -> config.BusSettings:
     # typer already folded $SUBSUME_ZENOH_CONFIG into zenoh_config; resolve() adds the other variables
     return config.resolve(config_file=zenoh_config, mode=mode, connect=connect or (), listen=listen or ())
 

@@ -77,12 +77,16 @@ def _fmt_age(started: float) -> str:
 
 
 def render_ps(procs: dict[str, ProcInfo]) -> str:
-    lines = [f"{'MODULE':<18} {'NODE':<10} {'HOST':<14} {'PID':>7} {'UPTIME':>8} {'IN':>7} {'OUT':>7} {'DROPS':>6}  STATE"]
+    lines = [
+        f"{'MODULE':<18} {'NODE':<10} {'HOST':<14} {'PID':>7} {'UPTIME':>8} {'IN':>7} {'OUT':>7} {'DROPS':>6}  STATE"
+    ]
     for name in sorted(procs):
         p = procs[name]
         st = p.status
         if st is None:
-            lines.append(f"{name:<18} {'?':<10} {'?':<14} {'?':>7} {'?':>8} {'':>7} {'':>7} {'':>6}  no heartbeat")
+            # alive on the bus but silent: frozen (SIGSTOP) or its loop is stuck
+            state = "STALE (alive, no heartbeat)" if p.alive else "gone"
+            lines.append(f"{name:<18} {'?':<10} {'?':<14} {'?':>7} {'?':>8} {'':>23}  {state}")
             continue
         c = st.counters
         state = st.state
@@ -98,12 +102,16 @@ def render_ps(procs: dict[str, ProcInfo]) -> str:
 
 
 def render_wires(wires: list[Wires]) -> str:
-    lines = [f"{'WIRE (SINK)':<22} {'HOST':<8} {'IN CONTROL':<20} {'LEFT':>6} {'PASSED':>8} {'SUPPR':>7} {'INHIB':>7} {'DROPS':>6}"]
+    lines = [
+        f"{'WIRE (SINK)':<22} {'HOST':<8} {'IN CONTROL':<20} {'LEFT':>6} "
+        f"{'PASSED':>8} {'SUPPR':>7} {'INHIB':>7} {'DROPS':>6}"
+    ]
     for w in sorted(wires, key=lambda w: w.host):
         for row in w.rows:
             sink, who, left, passed, sup, inh, drops = row
             lines.append(
-                f"{sink!s:<22} {w.host:<8} {who or '-'!s:<20} {float(left):>6.2f} {int(passed):>8} {int(sup):>7} {int(inh):>7} {int(drops):>6}"
+                f"{sink!s:<22} {w.host:<8} {who or '-'!s:<20} {float(left):>6.2f} "
+                f"{int(passed):>8} {int(sup):>7} {int(inh):>7} {int(drops):>6}"
             )
     return "\n".join(lines)
 
@@ -183,8 +191,12 @@ def _short(v: object) -> str:
 
 @errors
 def echo(
-    target: Annotated[str, typer.Argument(help="MODULE.PORT (with --system, an input shows what the sink gets) or a key.")],
-    system: Annotated[str | None, typer.Option("--system", "-s", help="Resolve inputs through this system's wiring.")] = None,
+    target: Annotated[
+        str, typer.Argument(help="MODULE.PORT (with --system, an input shows what the sink gets) or a key.")
+    ],
+    system: Annotated[
+        str | None, typer.Option("--system", "-s", help="Resolve inputs through this system's wiring.")
+    ] = None,
     count: Annotated[int, typer.Option("--count", "-n", help="Stop after this many messages (0: forever).")] = 0,
     robot: Robot = "robot",
     zenoh_config: ZenohConfig = None,
@@ -220,7 +232,13 @@ def echo(
         bus.close()
 
 
-SIGNALS = {"TERM": signal.SIGTERM, "KILL": signal.SIGKILL, "INT": signal.SIGINT, "STOP": signal.SIGSTOP, "CONT": signal.SIGCONT}
+SIGNALS = {
+    "TERM": signal.SIGTERM,
+    "KILL": signal.SIGKILL,
+    "INT": signal.SIGINT,
+    "STOP": signal.SIGSTOP,
+    "CONT": signal.SIGCONT,
+}
 
 
 def process_name(argv: list[str]) -> tuple[str, str] | None:
@@ -262,7 +280,8 @@ def _signal_local(robot: str, module: str, sig: signal.Signals) -> int:
     pids = find_local(robot, module)
     if not pids:
         raise ConfigError(
-            f"no local process runs {module!r} for robot {robot!r} (`subsume ps` shows where it runs)", entry=module
+            f"no local process runs {module!r} for robot {robot!r} (`subsume ps` shows where it runs)",
+            entry=module,
         )
     for pid in pids:
         os.kill(pid, sig)
@@ -273,7 +292,8 @@ def _signal_local(robot: str, module: str, sig: signal.Signals) -> int:
 def kill(
     module: Annotated[str, typer.Argument(help="The module (process) to stop.")],
     sig: Annotated[
-        str | None, typer.Option("--signal", help="Send a signal to the local process instead: KILL, TERM, INT, STOP, CONT.")
+        str | None,
+        typer.Option("--signal", help="Send a signal to the local process instead: KILL, TERM, INT, STOP, CONT."),
     ] = None,
     robot: Robot = "robot",
     zenoh_config: ZenohConfig = None,

@@ -60,11 +60,31 @@ def sim_run(
         raise typer.BadParameter("must be > 0", param_hint="--duration")
     if not 0 < speed < 1e4:
         raise typer.BadParameter("must be > 0", param_hint="--speed")
-    opts = up.Options(system, robot, [], None, port or up.free_port(), "sim", world, seed, speed, duration,
-                      noise=noise, log_dir=logs)
+    opts = up.Options(
+        system,
+        robot,
+        [],
+        None,
+        port or up.free_port(),
+        "sim",
+        world,
+        seed,
+        speed,
+        duration,
+        noise=noise,
+        log_dir=logs,
+    )
     rep = up.run_sim(opts, settings(zenoh_config, mode, connect, listen), report, plot)
-    keys = ("collisions", "min_clearance_m", "path_length_m", "rooms_visited", "door_passages", "coverage",
-            "sim_time_s", "wall_time_s")
+    keys = (
+        "collisions",
+        "min_clearance_m",
+        "path_length_m",
+        "rooms_visited",
+        "door_passages",
+        "coverage",
+        "sim_time_s",
+        "wall_time_s",
+    )
     for k in keys:
         typer.echo(f"  {k:<18} {rep[k]}")
     if report:

@@ -20,10 +20,14 @@ log = logging.getLogger("subsume")
 Clock = Annotated[
     str,
     typer.Option(
-        "--clock", envvar="SUBSUME_CLOCK", help="auto: sim time once a simulator publishes it; sim: wait for it; wall."
+        "--clock",
+        envvar="SUBSUME_CLOCK",
+        help="auto: sim time once a simulator publishes it; sim: wait for it; wall.",
     ),
 ]
-SystemOpt = Annotated[str, typer.Option("--system", "-s", envvar="SUBSUME_SYSTEM", help="System (wiring) name or file.")]
+SystemOpt = Annotated[
+    str, typer.Option("--system", "-s", envvar="SUBSUME_SYSTEM", help="System (wiring) name or file.")
+]
 
 
 def _check_clock(clock: str) -> str:
@@ -84,7 +88,13 @@ def mediator(
 
     setup_logging()
     sysm = wiring.load(system, robot)
-    med = Mediator(settings(zenoh_config, mode, connect, listen), robot, sysm.mediation_plan(host), host, _check_clock(clock))
+    med = Mediator(
+        settings(zenoh_config, mode, connect, listen),
+        robot,
+        sysm.mediation_plan(host),
+        host,
+        _check_clock(clock),
+    )
     raise typer.Exit(med.run())
 
 
@@ -96,7 +106,9 @@ def adapter(
     seed: Annotated[int, typer.Option("--seed", help="Seed of the simulation's noise.")] = 0,
     speed: Annotated[float, typer.Option("--speed", help="Sim seconds per wall second.")] = 1.0,
     duration: Annotated[float | None, typer.Option("--duration", help="Stop after this many sim seconds.")] = None,
-    watchdog: Annotated[float, typer.Option("--watchdog", help="Motors stop after this long without a command [s].")] = 0.3,
+    watchdog: Annotated[
+        float, typer.Option("--watchdog", help="Motors stop after this long without a command [s].")
+    ] = 0.3,
     track: Annotated[str | None, typer.Option("--track", help="Write the ground-truth track (JSON) here.")] = None,
     noise: Annotated[bool, typer.Option("--noise/--no-noise", help="Seeded sonar and odometry noise.")] = True,
     robot: Robot = "robot",
@@ -108,6 +120,7 @@ def adapter(
     """Run the hardware adapter: the only process that touches the (simulated or real) base."""
     from ..hardware import backend_class
     from ..hardware.adapter import Adapter
+    from ..hardware.base import MotorBase
     from ..sim import world as worlds
 
     setup_logging()
@@ -116,13 +129,14 @@ def adapter(
     if not watchdog > 0:
         raise ConfigError(f"--watchdog {watchdog}: must be > 0", entry="--watchdog")
     sysm = wiring.load(system, robot)
-    cls = backend_class(backend)
+    backend_class(backend)  # an unknown backend, or one whose package is missing, fails here
+    base: MotorBase
     if backend == "sim":
         from ..hardware.simbase import sim_base
 
         base = sim_base(worlds.load(world), seed=seed, noise=noise)
-    else:  # pragma: no cover - real bases come with their own options
-        base = cls()  # type: ignore[call-arg]
+    else:
+        raise ConfigError(f"backend {backend!r} cannot be configured from the command line yet", entry="--backend")
     ad = Adapter(
         settings(zenoh_config, mode, connect, listen),
         robot,

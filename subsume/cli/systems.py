@@ -50,5 +50,5 @@ def systems() -> None:
         try:
             s = wiring.load(name)
             typer.echo(f"{name:<10} {' + '.join(s.layers)}")
-        except Exception as err:  # noqa: BLE001 - list the broken ones too, with why
+        except Exception as err:
             typer.echo(f"{name:<10} BROKEN: {err}")

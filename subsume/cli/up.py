@@ -19,7 +19,7 @@ import threading
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Annotated
+from typing import Annotated, Any
 
 import typer
 
@@ -88,9 +88,7 @@ class Stack:
         self.file = self.system.files[-1]
         self.settings = bus_settings
         hosts = opts.hosts or self.system.hosts()
-        self.modules = [
-            m for m, spec in self.system.modules.items() if m != wiring.ROBOT and spec.host in hosts
-        ]
+        self.modules = [m for m, spec in self.system.modules.items() if m != wiring.ROBOT and spec.host in hosts]
         self.mediator_hosts = [h for h in hosts if self.system.mediated_inputs(h)]
         self.run_adapter = self.system.modules[wiring.ROBOT].host in hosts
         start_router = opts.router
@@ -107,7 +105,7 @@ class Stack:
             self.settings.connect = [f"tcp/127.0.0.1:{opts.port}"]
         env = {"SUBSUME_CLOCK": opts.clock}
         self.launcher = Launcher(self.settings, opts.robot, log_dir=opts.log_dir, env=env)
-        self.bus = None
+        self.bus: Any = None
         self.stopping = threading.Event()
 
     def common(self) -> list[str]:
@@ -121,7 +119,11 @@ class Stack:
         if self.start_router:
             L.spawn("router", ["router", "--listen", f"tcp/127.0.0.1:{self.opts.port}"])
             _wait_listening(self.opts.port, 10.0, L)
-        client = BusSettings(self.settings.config_file, "client" if not self.settings.config_file else None, list(self.settings.connect))
+        client = BusSettings(
+            self.settings.config_file,
+            "client" if not self.settings.config_file else None,
+            list(self.settings.connect),
+        )
         self.bus = Bus.open(client)
         first = [f"mediator@{h}" for h in self.mediator_hosts]
         for h in self.mediator_hosts:
@@ -131,8 +133,18 @@ class Stack:
         want = first + self.modules
         self._await(want, 30.0)
         if self.run_adapter:
-            args = ["adapter", *self.common(), "--backend", self.opts.backend, "--world", self.opts.world,
-                    "--seed", str(self.opts.seed), "--speed", str(self.opts.speed)]
+            args = [
+                "adapter",
+                *self.common(),
+                "--backend",
+                self.opts.backend,
+                "--world",
+                self.opts.world,
+                "--seed",
+                str(self.opts.seed),
+                "--speed",
+                str(self.opts.speed),
+            ]
             if not self.opts.noise:
                 args.append("--no-noise")
             if self.opts.duration is not None:
@@ -184,7 +196,9 @@ def _progress(bus: object, robot: str, duration: float, stop: threading.Event) -
         pct = int(frac * 100)
         if tty:
             bar = "#" * int(frac * 30)
-            sys.stderr.write(f"\r  sim {t:7.1f}/{duration:.0f} s [{bar:<30}] {pct:3d}%  wall {time.monotonic() - t0:5.1f} s")
+            sys.stderr.write(
+                f"\r  sim {t:7.1f}/{duration:.0f} s [{bar:<30}] {pct:3d}%  wall {time.monotonic() - t0:5.1f} s"
+            )
             sys.stderr.flush()
         elif pct // 10 != last:
             last = pct // 10
@@ -193,7 +207,9 @@ def _progress(bus: object, robot: str, duration: float, stop: threading.Event) -
         sys.stderr.write("\n")
 
 
-def run_sim(opts: Options, bus_settings: BusSettings, report: str | None, plot: str | None, progress: bool = True) -> dict[str, object]:
+def run_sim(
+    opts: Options, bus_settings: BusSettings, report: str | None, plot: str | None, progress: bool = True
+) -> dict[str, object]:
     """Start everything, run for ``opts.duration`` sim seconds, stop everything, score the run."""
     from ..sim import plot as simplot
     from ..sim import score, world
@@ -249,7 +265,8 @@ def run_sim(opts: Options, bus_settings: BusSettings, report: str | None, plot: 
 SystemArg = Annotated[str, typer.Argument(help="System name (see `subsume systems`) or wiring file.")]
 Host = Annotated[list[str] | None, typer.Option("--host", help="Start only the modules of this host (repeatable).")]
 RouterOpt = Annotated[
-    bool | None, typer.Option("--router/--no-router", help="Start the embedded router (default: unless a bus is configured).")
+    bool | None,
+    typer.Option("--router/--no-router", help="Start the embedded router (default: unless a bus is configured)."),
 ]
 Port = Annotated[int, typer.Option("--port", help="Port of the embedded router on 127.0.0.1.")]
 Logs = Annotated[str | None, typer.Option("--logs", help="Write each process's log to DIR/<name>.log.")]

@@ -1,0 +1,103 @@
+"""The hardware adapter with the sim backend, as a real process: watchdog, clamping, rejection of
+bad commands, e-stop, and zero velocity on shutdown."""
+
+from __future__ import annotations
+
+import math
+import threading
+
+import msgpack
+from conftest import Inbox, Procs
+from test_runtime import wait_alive, wait_for_status
+
+from subsume.bus import keys
+from subsume.bus.messages import EStop, Header, Velocity, encode
+from subsume.bus.session import Bus
+
+FWD = keys.out("robot", "forward", "forward")
+MOTORS = keys.out("robot", "robot", "motors")
+
+
+class Driver(threading.Thread):
+    def __init__(self, bus: Bus, v: float, w: float = 0.0, period: float = 0.05) -> None:
+        super().__init__(daemon=True)
+        self.bus, self.v, self.w, self.period = bus, v, w, period
+        self.halt = threading.Event()
+        self.seq = 0
+
+    def run(self) -> None:
+        while not self.halt.wait(self.period):
+            self.bus.put(FWD, encode(Velocity(self.v, self.w), Header("forward", self.seq, 0.0, 3)))
+            self.seq += 1
+
+
+def adapter(procs: Procs, *extra: str):  # type: ignore[no-untyped-def]
+    return procs.start("adapter", "--system", "level0", "--world", "jump", "--no-noise", *extra)
+
+
+def test_watchdog_stops_the_motors_when_commands_stop(router: Procs, bus: Bus) -> None:
+    ad = adapter(router, "--watchdog", "0.3")
+    assert wait_alive(bus, "robot")
+    motors = Inbox()
+    bus.subscribe(MOTORS, motors)
+    d = Driver(bus, 0.2)
+    d.start()
+    assert motors.wait(lambda items: any(m.v == 0.2 for _, _, m in items))  # type: ignore[attr-defined]
+    d.halt.set()
+    d.join()
+    n = len(motors.items)
+    assert motors.wait(lambda items: len(items) > n and items[-1][2].v == 0.0)  # type: ignore[attr-defined]
+    # in bus time, the motors stopped within the watchdog interval plus one frame of the last command
+    after = motors.items[n:]
+    last_moving = max((h.stamp for _, h, m in motors.items if m.v != 0), default=0.0)  # type: ignore[attr-defined]
+    first_zero = min(h.stamp for _, h, m in after if m.v == 0.0)  # type: ignore[attr-defined]
+    assert first_zero - last_moving <= 0.3 + 0.05 + 1e-6
+    assert wait_for_status(bus, "robot", lambda s: s.counters["watchdog_stops"] >= 1)
+    assert ad.poll() is None
+
+
+def test_commands_are_clamped_and_bad_ones_rejected(router: Procs, bus: Bus) -> None:
+    adapter(router)
+    assert wait_alive(bus, "robot")
+    motors = Inbox()
+    bus.subscribe(MOTORS, motors)
+    d = Driver(bus, 5.0, -50.0)
+    d.start()
+    try:
+        assert motors.wait(lambda items: any(m.v > 0 for _, _, m in items))  # type: ignore[attr-defined]
+        for bad in (
+            msgpack.packb(["velocity", "forward", 10**6, 0.0, 3, float("nan"), 0.0]),
+            msgpack.packb(["velocity", "forward", 10**6 + 1, 0.0, 3, float("inf"), 0.0]),
+            b"\xc1",
+        ):
+            bus.put(FWD, bad)
+        assert wait_for_status(bus, "robot", lambda s: s.counters["drops"] >= 3 and s.counters["clamped"] >= 1)
+    finally:
+        d.halt.set()
+        d.join()
+    for _, _, m in motors.items:
+        assert isinstance(m, Velocity) and math.isfinite(m.v) and abs(m.v) <= 0.4 and abs(m.w) <= 2.0
+
+
+def test_estop_and_zero_on_shutdown(router: Procs, bus: Bus) -> None:
+    ad = adapter(router)
+    assert wait_alive(bus, "robot")
+    motors = Inbox()
+    bus.subscribe(MOTORS, motors)
+    d = Driver(bus, 0.3)
+    d.start()
+    try:
+        assert motors.wait(lambda items: any(m.v == 0.3 for _, _, m in items))  # type: ignore[attr-defined]
+        bus.put(keys.estop("robot"), encode(EStop(True), Header("test", 0, 0.0)))
+        n = len(motors.items)
+        assert motors.wait(lambda items: len(items) > n + 5 and all(m.v == 0 for _, _, m in items[-5:]))  # type: ignore[attr-defined]
+        bus.put(keys.estop("robot"), encode(EStop(False), Header("test", 1, 0.0)))
+        n = len(motors.items)
+        assert motors.wait(lambda items: any(m.v == 0.3 for _, _, m in items[n:]))  # type: ignore[attr-defined]
+        router.stop(ad)  # while the commands still come
+    finally:
+        d.halt.set()
+        d.join()
+    # the last word of an adapter that is shut down is zero velocity
+    assert motors.wait(lambda items: items[-1][2].v == 0.0, 3.0)  # type: ignore[attr-defined]
+    assert ad.returncode == 0

@@ -1,0 +1,182 @@
+"""Behaviour modules as pure state machines: scripted inputs in, outputs asserted step by step."""
+
+from __future__ import annotations
+
+import math
+
+import pytest
+
+from subsume.bus.messages import Busy, Distance, Force, Goal, Halt, Header, Heading, Message, Motion, Odometry, Sonar
+from subsume.errors import ConfigError, PortError
+from subsume.nodes import load_node
+from subsume.nodes.module import NIL, Module, Ports, Slot, wrap_angle
+
+A0 = math.radians(15)
+
+
+class Script:
+    """Feeds a module one step at a time, as the runner would."""
+
+    def __init__(self, module: Module) -> None:
+        self.m = module
+        self.ports = Ports(type(module).inputs)
+        self.seq = 0
+
+    def step(self, now: float, **inputs: Message) -> dict[str, Message]:
+        for port, msg in inputs.items():
+            self.ports.put(port, Slot(msg, Header("test", self.seq, now), now))
+            self.seq += 1
+        self.ports.begin_step(set(inputs))
+        return self.m.step(self.ports, now)
+
+
+def ring(default: float = 6.0, **at: float) -> Sonar:
+    r = [default] * 12
+    for k, v in at.items():
+        r[int(k[1:])] = v
+    return Sonar(tuple(r), 6.0, A0)
+
+
+def odo(x: float = 0, y: float = 0, th: float = 0, s: float = 0) -> Odometry:
+    return Odometry(x, y, th, s, 0, 0)
+
+
+def test_feelforce_pushes_away_with_inverse_square() -> None:
+    s = Script(load_node("feelforce")(gain=1.0))
+    f = s.step(0, sonar=ring(s0=0.5, s11=0.5))["force"]  # obstacle straight ahead (±15°)
+    assert isinstance(f, Force)
+    assert f.x == pytest.approx(-2 * 4 * math.cos(A0)) and f.y == pytest.approx(0, abs=1e-9)
+    f2 = s.step(1, sonar=ring(s0=1.0, s11=1.0))["force"]
+    assert isinstance(f2, Force) and f2.x == pytest.approx(f.x / 4)
+    assert s.step(2, sonar=ring())["force"] == Force(0.0, 0.0)  # no echoes: no force
+
+
+def test_runaway_flees_only_when_the_force_is_too_large() -> None:
+    s = Script(load_node("runaway")(threshold=1.0, distance=0.7))
+    assert s.step(0, force=Force(0.5, 0.5)) == {}
+    out = s.step(1, force=Force(0.0, -2.0))["heading"]
+    assert isinstance(out, Heading) and out.angle == pytest.approx(-math.pi / 2) and out.distance == 0.7
+    assert s.m.state == "fleeing"
+
+
+def test_collide_halts_while_something_is_in_front_then_releases() -> None:
+    s = Script(load_node("collide")(distance=0.4))
+    assert s.step(0, sonar=ring(s1=0.1)) == {}  # 45° is not in the path
+    assert s.step(1, sonar=ring(s11=0.3)) == {"halt": Halt(True)}
+    assert s.step(2, sonar=ring(s0=0.2)) == {"halt": Halt(True)}
+    assert s.step(3, sonar=ring()) == {"halt": Halt(False)}
+    assert s.step(4, sonar=ring()) == {}
+
+
+def test_turn_rotates_then_hands_over_to_forward_then_idles() -> None:
+    s = Script(load_node("turn")())
+    assert s.step(0, odometry=odo()) == {}
+    out = s.step(0.05, heading=Heading(math.pi / 2, 1.0))
+    assert out["busy"] == Busy(True) and out["turn"].w > 0  # type: ignore[attr-defined]
+    out = s.step(0.5, odometry=odo(th=math.pi / 2 - 0.01))
+    assert out["forward"] == Distance(1.0) and s.m.state == "holding"
+    out = s.step(0.6, odometry=odo(th=math.pi / 2))
+    assert "turn" in out and "forward" not in out
+    out = s.step(3.0, forward_busy=Busy(False))
+    assert s.m.state == NIL and out["busy"] == Busy(False) and out["turn"].w == 0  # type: ignore[attr-defined]
+
+
+def test_turn_keeps_driving_on_small_changes_and_turns_again_on_large() -> None:
+    s = Script(load_node("turn")())
+    s.step(0, odometry=odo())
+    s.step(0.1, heading=Heading(0.0, 1.0))
+    assert s.m.state == "holding"
+    out = s.step(0.2, heading=Heading(0.2, 1.0))
+    assert out == {"forward": Distance(1.0)} and s.m.state == "holding"  # steering follows odometry
+    out = s.step(0.3, heading=Heading(2.0, 1.0))
+    assert out["forward"] == Distance(0.0) and s.m.state == "turning"
+
+
+def test_forward_travels_the_distance_and_a_halt_stops_it() -> None:
+    s = Script(load_node("forward")(v_max=0.3))
+    s.step(0, odometry=odo(s=10.0))
+    out = s.step(0.1, distance=Distance(1.0))
+    assert out["busy"] == Busy(True) and out["forward"].v == pytest.approx(0.3)  # type: ignore[attr-defined]
+    out = s.step(0.2, odometry=odo(s=10.95))
+    assert out["forward"].v == pytest.approx(0.05)  # type: ignore[attr-defined]
+    out = s.step(0.3, odometry=odo(s=11.0))
+    assert out == {"forward": out["forward"], "busy": Busy(False)} and out["forward"].v == 0  # type: ignore[attr-defined]
+    s.step(0.4, distance=Distance(1.0))
+    out = s.step(0.45, halt=Halt(True))
+    assert out["busy"] == Busy(False) and out["forward"].v == 0  # type: ignore[attr-defined]
+    assert s.step(0.5, distance=Distance(1.0)) == {"busy": Busy(False)}  # refused while the halt is present
+    out = s.step(1.0, distance=Distance(1.0))  # the halt is stale: go
+    assert out["busy"] == Busy(True)
+
+
+def test_avoid_adds_repulsion_to_the_attraction() -> None:
+    s = Script(load_node("avoid")(distance=2.0))
+    assert s.step(0, force=Force(-1.0, 0.0)) == {}  # no attraction yet: AVOID is quiet
+    out = s.step(0.1, attract=Force(1.0, 1.0))["heading"]
+    assert isinstance(out, Heading) and out.angle == pytest.approx(math.pi / 2)
+    assert out.distance == pytest.approx(math.sqrt(2))
+
+
+def test_wall_vector_is_at_the_fixed_angle_to_the_force() -> None:
+    s = Script(load_node("wall")(strength=1.0, angle=-120.0))
+    out = s.step(0, force=Force(0.0, 0.5))["attract"]  # wall on the right pushes left
+    assert isinstance(out, Force)
+    assert math.degrees(math.atan2(out.y, out.x)) == pytest.approx(-30.0)
+    # normal components cancel when |force| = strength * cos(60°)
+    assert out.y + 0.5 == pytest.approx(0.0)
+
+
+def test_integrate_keeps_the_goal_current_as_the_robot_moves() -> None:
+    s = Script(load_node("integrate")())
+    assert s.step(0, motion=Motion(1.0, 0.0, 0.0)) == {}  # not initialised: silent
+    g = s.step(1, init=Goal(0.0, 3.0))["integral"]
+    assert g == Goal(0.0, 3.0)
+    g = s.step(2, motion=Motion(1.0, 0.0, math.pi / 2))["integral"]  # drove 1 m, turned left 90°
+    assert isinstance(g, Goal) and g.distance == pytest.approx(2.0) and g.angle == pytest.approx(-math.pi / 2)
+    s.m.reset()
+    assert s.step(3, motion=Motion(1.0, 0.0, 0.0)) == {}
+
+
+def test_door_sees_a_long_return_flanked_by_short_ones_abeam_only() -> None:
+    s = Script(load_node("door")())
+    out = s.step(0, sonar=ring(3.0, s8=6.0, s7=1.0, s9=1.1))["door"]  # sonar 8 looks at -105°
+    assert isinstance(out, Goal) and math.degrees(out.angle) == pytest.approx(-105.0)
+    assert s.step(1, sonar=ring(3.0, s1=6.0, s0=1.0, s2=1.0)) == {}  # 45°: along a corridor, not a door
+    assert s.step(2, sonar=ring(3.0, s8=6.0, s7=2.5, s9=2.5)) == {}  # too far: the jambs fill the beam
+
+
+def test_whenlook_looks_once_per_idle_spell() -> None:
+    s = Script(load_node("whenlook")(idle=2.0, patience=1.0))
+    assert s.step(0, busy=Busy(False)) == {}
+    out = s.step(2.0, busy=Busy(False))
+    assert "look" in out and "inhibit" in out
+    assert s.step(3.5, busy=Busy(False)) == {}  # patience ran out: WANDER goes free
+    assert s.step(9.0, busy=Busy(False)) == {}  # no second look while still idle
+    s.step(9.5, busy=Busy(True))
+    assert "look" in s.step(12.0, busy=Busy(False)) or "look" in s.step(14.1, busy=Busy(False))
+
+
+def test_reset_returns_to_nil() -> None:
+    m = load_node("pathplan")()
+    s = Script(m)
+    s.step(0, integral=Goal(0.5, 5.0))
+    assert m.state == "pursuing"
+    m.reset()
+    assert m.state == NIL
+
+
+def test_undeclared_ports_and_params_fail_loudly() -> None:
+    m = load_node("runaway")()
+    p = Ports(type(m).inputs)
+    with pytest.raises(PortError):
+        p.get("sonar", Sonar)
+    with pytest.raises(ConfigError, match="no parameter 'gain'"):
+        load_node("runaway")(gain=3)
+    with pytest.raises(ConfigError, match="no node"):
+        load_node("nonesuch")
+
+
+def test_wrap_angle() -> None:
+    for a in (-7.0, -math.pi, 0.0, 3.0, math.pi, 10.0):
+        w = wrap_angle(a)
+        assert -math.pi < w <= math.pi and math.isclose(math.cos(w), math.cos(a), abs_tol=1e-9)

@@ -1,0 +1,192 @@
+"""The module runtime with real processes on a real Zenoh router: ports, reset, inhibit, counters,
+liveliness, heartbeats, the CLI's ps/kill/echo, and bad input."""
+
+from __future__ import annotations
+
+import signal
+import threading
+import time
+
+import msgpack
+
+from subsume.bus import keys
+from subsume.bus.messages import Force, Header, Heading, Signal, Status, encode
+from subsume.bus.session import Bus
+
+from conftest import Inbox, Procs
+
+
+def publish(bus: Bus, key: str, msgs: list[bytes]) -> None:
+    for m in msgs:
+        bus.put(key, m)
+
+
+def wait_alive(bus: Bus, name: str, timeout: float = 15.0) -> bool:
+    ev = threading.Event()
+
+    def on(key: str, alive: bool) -> None:
+        if keys.last_chunk(key) == name and alive:
+            ev.set()
+
+    sub = bus.watch_alive(keys.alive("robot"), on)
+    try:
+        return ev.wait(timeout)
+    finally:
+        sub.undeclare()
+
+
+def last_status(bus: Bus, name: str, timeout: float = 3.0) -> Status:
+    box = Inbox()
+    sub = bus.subscribe(keys.status("robot", name), box)
+    try:
+        assert box.wait(lambda items: len(items) >= 1, timeout), f"no heartbeat from {name}"
+        st = box.msgs()[-1]
+        assert isinstance(st, Status)
+        return st
+    finally:
+        sub.undeclare()
+
+
+def force(seq: int, x: float = 0.0, y: float = -5.0) -> bytes:
+    return encode(Force(x, y), Header("feelforce", seq, time.time(), 7))
+
+
+def test_a_module_process_steps_on_input_and_honours_inhibit_and_reset(router: Procs, bus: Bus) -> None:
+    p = router.start("node", "runaway", "--system", "level0", "--clock", "wall")
+    assert wait_alive(bus, "runaway")
+    out = Inbox()
+    bus.subscribe(keys.out("robot", "runaway", "heading"), out)
+    src = keys.out("robot", "feelforce", "force")
+    seq = 0
+    # a small force: RUNAWAY stays quiet; a large one: it flees along the force
+    publish(bus, src, [force(0, 0.1, 0.1)])
+    seq = 1
+    while not out.wait(lambda items: len(items) >= 1, 0.1):
+        publish(bus, src, [force(seq)])
+        seq += 1
+        assert seq < 200
+    h = out.msgs()[0]
+    assert isinstance(h, Heading) and abs(h.angle + 1.5708) < 1e-3
+    # inhibit for 1 s: no output however much input
+    bus.put(keys.control("robot", "runaway", "inhibit"), encode(Signal(1.0), Header("test", 0, 0.0)))
+    st = last_status(bus, "runaway")
+    deadline = time.monotonic() + 0.6
+    n0 = len(out.items)
+    while time.monotonic() < deadline:
+        publish(bus, src, [force(seq)])
+        seq += 1
+        time.sleep(0.02)  # a paced stream of input, not a synchronisation
+    # allow the messages already in flight before the inhibit landed
+    assert len(out.items) - n0 <= 3
+    st = last_status(bus, "runaway")
+    assert st.counters["inhibited"] > 5 and st.state.startswith("inhibited")
+    # reset: back to nil
+    bus.put(keys.control("robot", "runaway", "reset"), encode(Signal(0.0), Header("test", 1, 0.0)))
+    assert wait_for_status(bus, "runaway", lambda s: s.counters["resets"] >= 1)
+    assert p.poll() is None
+
+
+def wait_for_status(bus: Bus, name: str, pred, timeout: float = 5.0) -> bool:  # type: ignore[no-untyped-def]
+    box = Inbox()
+    sub = bus.subscribe(keys.status("robot", name), box)
+    try:
+        return box.wait(lambda items: any(pred(m) for _, _, m in items), timeout)
+    finally:
+        sub.undeclare()
+
+
+def test_malformed_input_is_a_counted_drop_and_the_process_lives(router: Procs, bus: Bus) -> None:
+    p = router.start("node", "runaway", "--system", "level0", "--clock", "wall")
+    assert wait_alive(bus, "runaway")
+    src = keys.out("robot", "feelforce", "force")
+    bad = [
+        b"",
+        b"\xff\xfe garbage",
+        msgpack.packb(["force", "x", 0, 0.0, 0, float("nan"), 1.0]),
+        msgpack.packb(["heading", "x", 0, 0.0, 0, 1.0, 1.0]),  # valid, but the wrong kind for this port
+        msgpack.packb(["force", "x", 0, 0.0, 0, 1e300 * 10, 1.0]),
+        msgpack.packb({"kind": "force"}),
+        b"\x00" * 70000,
+    ]
+    publish(bus, src, bad)
+    assert wait_for_status(bus, "runaway", lambda s: s.counters["drops"] >= len(bad))
+    out = Inbox()
+    bus.subscribe(keys.out("robot", "runaway", "heading"), out)
+    seq = 0
+    while not out.wait(lambda items: len(items) >= 1, 0.1):
+        publish(bus, src, [force(seq)])
+        seq += 1
+        assert seq < 200
+    assert p.poll() is None
+
+
+def test_killed_module_leaves_ps_and_a_frozen_one_is_stale(router: Procs, bus: Bus) -> None:
+    p = router.start("node", "collide", "--system", "level0", "--clock", "wall")
+    q = router.start("node", "runaway", "--system", "level0", "--clock", "wall")
+    assert wait_alive(bus, "collide") and wait_alive(bus, "runaway")
+    gone = threading.Event()
+
+    def on(key: str, alive: bool) -> None:
+        if keys.last_chunk(key) == "collide" and not alive:
+            gone.set()
+
+    bus.watch_alive(keys.alive("robot"), on)
+    p.send_signal(signal.SIGKILL)
+    assert gone.wait(5.0), "liveliness token of a SIGKILLed module not withdrawn"
+    q.send_signal(signal.SIGSTOP)
+    try:
+        r = router.run("ps")
+        assert r.returncode == 0, r.stderr
+        lines = {ln.split()[0]: ln for ln in r.stdout.splitlines()[1:] if ln.strip()}
+        assert "collide" not in lines
+        assert "STALE" in lines["runaway"], r.stdout
+    finally:
+        q.send_signal(signal.SIGCONT)
+    r = router.run("ps")
+    assert "STALE" not in r.stdout and "runaway" in r.stdout
+
+
+def test_cli_kill_stops_a_module_through_the_bus(router: Procs, bus: Bus) -> None:
+    p = router.start("node", "feelforce", "--system", "level0", "--clock", "wall")
+    assert wait_alive(bus, "feelforce")
+    r = router.run("kill", "feelforce")
+    assert r.returncode == 0, r.stderr
+    assert p.wait(10) == 0
+
+
+def test_cli_kill_with_a_signal_and_echo(router: Procs, bus: Bus) -> None:
+    p = router.start("node", "runaway", "--system", "level0", "--clock", "wall")
+    assert wait_alive(bus, "runaway")
+    echo = router.start("echo", "feelforce.force", "--count", "2", capture=True)
+    src = keys.out("robot", "feelforce", "force")
+    seq = 0
+    while echo.poll() is None and seq < 400:
+        publish(bus, src, [force(seq)])
+        seq += 1
+        time.sleep(0.02)  # a paced stream until echo has seen two messages and exits
+    assert echo.returncode == 0
+    assert echo.stdout is not None and b"feelforce" in echo.stdout.read()
+    r = router.run("kill", "runaway", "--signal", "KILL")
+    assert r.returncode == 0, r.stderr
+    assert p.wait(10) == -signal.SIGKILL
+
+
+def test_bad_arguments_exit_2_with_a_message(procs: Procs, tmp_path) -> None:  # type: ignore[no-untyped-def]
+    cases = [
+        (["node", "nonesuch", "--system", "level0"], "has no module"),
+        (["node", "runaway", "--system", "level0", "--param", "gain=3"], "no parameter"),
+        (["node", "runaway", "--system", "level0", "--param", "threshold"], "NAME=VALUE"),
+        (["node", "runaway", "--system", "level0", "--clock", "sundial"], "--clock"),
+        (["up", "nosuchsystem"], "no system"),
+        (["sim", "run", "--world", "atlantis"], "no world"),
+        (["sim", "run", "--duration", "-1"], "duration"),
+        (["ps", "--zenoh-config", str(tmp_path / "missing.json5")], "not found"),
+        (["ps", "--mode", "tourist"], "Zenoh mode"),
+        (["kill", "x", "--signal", "HUP"], "--signal"),
+    ]
+    (tmp_path / "bad.json5").write_text("{ mode: 'peer', this is not json5 ")
+    cases.append((["ps", "--zenoh-config", str(tmp_path / "bad.json5")], "bad.json5"))
+    for args, words in cases:
+        r = procs.run(*args)
+        assert r.returncode == 2, (args, r.returncode, r.stderr)
+        assert words in r.stderr, (args, r.stderr)

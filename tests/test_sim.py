@@ -1,0 +1,157 @@
+"""The simulated world: sonar geometry against analytic cases, encoders and odometry, collisions,
+world files."""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from subsume.errors import ConfigError
+from subsume.sim import sonar, world
+from subsume.sim.simulator import RobotSpec, Simulator
+
+R = 0.2
+
+
+def segs(*s: tuple[float, float, float, float]) -> np.ndarray:
+    return np.array(s, dtype=float).reshape(-1, 4)
+
+
+def test_a_wall_straight_ahead_is_at_its_distance() -> None:
+    ring = sonar.SonarRing()
+    wall = segs((2.0, -5.0, 2.0, 5.0))
+    r = sonar.read(ring, (0.0, 0.0, 0.0), R, wall)
+    # the front two sonars (±15°): their cones reach straight ahead, so the nearest echo is at 2 - R
+    assert r[0] == pytest.approx(2.0 - R) and r[11] == pytest.approx(2.0 - R)
+    # sonar at 45° (cone 30..60°): nearest point of the wall inside the cone is along its 30° ray
+    assert r[1] == pytest.approx(2.0 / math.cos(math.radians(30)) - R, rel=1e-3)
+    # sonars looking away see nothing
+    assert r[5] == ring.max_range and r[6] == ring.max_range
+
+
+def test_a_wall_at_an_angle() -> None:
+    ring = sonar.SonarRing()
+    th = math.radians(40)  # a wall 1.5 m away whose normal is at 40° from the nose
+    n = np.array([math.cos(th), math.sin(th)])
+    p = 1.5 * n
+    t = np.array([-n[1], n[0]]) * 10
+    r = sonar.read(ring, (0.0, 0.0, 0.0), R, segs((*(p - t), *(p + t))))
+    # the sonar at 45° has 40° inside its cone: it reads the perpendicular distance
+    assert r[1] == pytest.approx(1.5 - R, abs=1e-9) or r[1] == pytest.approx(1.5 / math.cos(math.radians(5)) - R, rel=2e-3)
+    assert min(r) == pytest.approx(r[1])
+
+
+def test_range_limits() -> None:
+    ring = sonar.SonarRing(min_range=0.15, max_range=6.0)
+    near = sonar.read(ring, (0.0, 0.0, 0.0), R, segs((0.25, -1, 0.25, 1)))
+    assert near[0] == 0.15
+    far = sonar.read(ring, (0.0, 0.0, 0.0), R, segs((9.0, -1, 9.0, 1)))
+    assert far[0] == 6.0
+
+
+def door_world(gap: float) -> np.ndarray:
+    """A wall along y = 1 (to the robot's left) with a door of width ``gap`` centred at x = 0."""
+    return segs((-10.0, 1.0, -gap / 2, 1.0), (gap / 2, 1.0, 10.0, 1.0), (-10.0, 6.0, 10.0, 6.0))
+
+
+@pytest.mark.parametrize(
+    ("distance", "visible"),
+    [(0.6, True), (1.0, True), (2.5, False), (4.0, False)],
+)
+def test_a_door_is_a_long_return_only_within_a_range_of_distances(distance: float, visible: bool) -> None:
+    """From near, the abeam sonar's 30° beam fits through a 1.2 m door; from far, the jambs fill it."""
+    ring = sonar.SonarRing()
+    wall = door_world(1.2)
+    # robot facing +x with the door to its left (sonar 2 looks at 75°, sonar 3 at 105°)
+    y = 1.0 - distance
+    r = sonar.read(ring, (0.0, y, 0.0), R, wall)
+    through = max(r[2], r[3])  # an echo from well beyond the wall came through the door
+    assert (through > distance - R + 1.0) == visible, (distance, r)
+
+
+def test_encoders_and_odometry_follow_the_motion() -> None:
+    w = world.parse({"wall": [{"points": [[-50, -50], [50, -50], [50, 50], [-50, 50], [-50, -50]]}]})
+    spec = RobotSpec()
+    sim = Simulator(w, robot=spec)
+    sim.command(0.3, 0.0)
+    for _ in range(300):
+        sim.step()
+    x, y, _ = sim.pose
+    left, right = sim.encoders
+    assert left == right and left == pytest.approx(x * spec.ticks_per_m, abs=2)
+    r = sim.read()
+    ox, oy, oth, s, v, _ = r.odometry
+    assert ox == pytest.approx(x, abs=1e-3) and oy == pytest.approx(y, abs=1e-3) and s == pytest.approx(x, abs=1e-3)
+    assert v == pytest.approx(0.3)
+    sim.command(0.0, 1.0)
+    for _ in range(200):
+        sim.step()
+    _, _, th = sim.pose
+    _, _, oth, _, _, _ = sim.read().odometry
+    assert oth == pytest.approx(th, abs=0.01)
+    left, right = sim.encoders
+    assert right - left == pytest.approx(th * spec.wheel_base * spec.ticks_per_m, rel=0.02)
+
+
+def test_a_collision_is_counted_once_per_contact() -> None:
+    w = world.parse({"start": {"x": 0, "y": 0}, "wall": [{"points": [[1, -5], [1, 5]]}]})
+    sim = Simulator(w)
+    sim.command(0.4, 0.0)
+    for _ in range(400):
+        sim.step()
+    assert sim.collisions == 1
+    assert sim.clearance() < 0.01
+    sim.command(-0.4, 0.0)
+    for _ in range(200):
+        sim.step()
+    assert sim.contacts == 0
+    sim.command(0.4, 0.0)
+    for _ in range(400):
+        sim.step()
+    assert sim.collisions == 2
+
+
+def test_moving_obstacles_follow_their_path() -> None:
+    m = world.Mover((0.5, 0.5), ((0, 0), (2, 0), (2, 2)), speed=1.0, start=1.0)
+    assert m.position(0.5) == (0, 0)
+    assert m.position(2.0) == pytest.approx((1.0, 0.0))
+    assert m.position(4.0) == pytest.approx((2.0, 1.0))
+    assert m.position(99) == (2, 2)
+
+
+@pytest.mark.parametrize("name", world.available())
+def test_shipped_worlds_load(name: str) -> None:
+    w = world.load(name)
+    assert w.walls and w.rooms
+    assert w.room_at(w.start[:2]) is not None, "the robot starts inside a room"
+
+
+@pytest.mark.parametrize(
+    ("text", "entry"),
+    [
+        ("wall = 3", "wall"),
+        ('[[wall]]\npoints = [[0, 0], [1, "a"]]', "wall[0].points[1]"),
+        ("[[wall]]\npoints = [[0, 0]]", "wall[0].points"),
+        ('[[wall]]\npoints = [[0, 0], [1, 1]]\n[[box]]\ncenter = [1, 1]\nsize = [0, 1]', "box[0].size"),
+        ("[[wall]]\npoints = [[0, 0], [1, 1]]\n[[mover]]\nsize = [1, 1]\npath = [[0, 0]]\nspeed = -1", "mover[0].speed"),
+        ("[[wall]]\npoints = [[0, 0], [1, 1]]\n[[room]]\npolygon = [[0, 0], [1, 0], [1, 1]]", "room[0].name"),
+        ("colour = 'red'", "colour"),
+        ('start = { x = "here" }\n[[wall]]\npoints = [[0, 0], [1, 1]]', "start.x"),
+        ("", "wall"),
+        ("[[wall\n", ""),
+    ],
+)
+def test_bad_world_files_name_file_and_entry(tmp_path: Path, text: str, entry: str) -> None:
+    p = tmp_path / "w.toml"
+    p.write_text(text)
+    with pytest.raises(ConfigError) as err:
+        world.load(str(p))
+    assert str(p) in str(err.value) and entry in str(err.value)
+
+
+def test_unknown_world() -> None:
+    with pytest.raises(ConfigError, match="shipped worlds"):
+        world.load("atlantis")
