@@ -126,8 +126,9 @@ class ModuleRunner(BusProcess):
         period = self.module.period
         due = False
         if period is not None:
-            if self._next_timer is None:
+            if self._next_timer is None:  # the first timer step comes at once (WANDER's first heading)
                 self._next_timer = now + period
+                due = True
             elif now >= self._next_timer:
                 due = True
                 self._next_timer = max(self._next_timer + period, now)

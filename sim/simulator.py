@@ -21,6 +21,7 @@ from .readings import Readings
 from .world import World
 
 ROBOT_T, WALL_T, MOVER_T = 1, 2, 3
+WALL_THICKNESS = 0.1  # [m]
 
 
 @dataclass(frozen=True)
@@ -67,9 +68,10 @@ class Simulator:
         self.t = 0.0
         self.space = pymunk.Space()
         self.space.gravity = (0.0, 0.0)
-        self._static = np.array([[*a, *b] for a, b in world.static_segments()], dtype=float).reshape(-1, 4)
+        outline = world.static_segments(WALL_THICKNESS)
+        self._static = np.array([[*a, *b] for a, b in outline], dtype=float).reshape(-1, 4)
         for a, b in world.static_segments():
-            seg = pymunk.Segment(self.space.static_body, a, b, 0.01)
+            seg = pymunk.Segment(self.space.static_body, a, b, WALL_THICKNESS / 2)
             seg.collision_type = WALL_T
             seg.friction = 0.3
             self.space.add(seg)

@@ -120,10 +120,20 @@ class World:
     doors: list[Door] = field(default_factory=list)
     file: str = ""
 
-    def static_segments(self) -> list[tuple[Point, Point]]:
-        segs = list(self.walls)
-        for b in self.boxes:
-            c = b.corners()
+    def static_segments(self, thickness: float = 0.0) -> list[tuple[Point, Point]]:
+        """Every static outline as segments; with a thickness, each wall is the outline of a slab
+        (so a wall seen end-on still echoes, as a real one does)."""
+        segs: list[tuple[Point, Point]] = []
+        for a, b in self.walls:
+            if thickness <= 0:
+                segs.append((a, b))
+                continue
+            L = math.dist(a, b)
+            nx, ny = -(b[1] - a[1]) / L * thickness / 2, (b[0] - a[0]) / L * thickness / 2
+            c = [(a[0] + nx, a[1] + ny), (b[0] + nx, b[1] + ny), (b[0] - nx, b[1] - ny), (a[0] - nx, a[1] - ny)]
+            segs += list(zip(c, c[1:] + c[:1], strict=True))
+        for box in self.boxes:
+            c = box.corners()
             segs += list(zip(c, c[1:] + c[:1], strict=True))
         return segs
 

@@ -111,6 +111,7 @@ class Lockstep:
                 if period is not None:
                     if inst.next_timer is None:
                         inst.next_timer = self.t + period
+                        due = True
                     elif self.t >= inst.next_timer:
                         due = True
                         inst.next_timer += period

@@ -6,6 +6,7 @@ environment; after each test, any tagged process still alive fails the test (aft
 
 from __future__ import annotations
 
+import contextlib
 import os
 import signal
 import socket
@@ -53,10 +54,8 @@ def no_leaked_processes() -> Iterator[None]:
         time.sleep(0.05)  # processes told to stop are shutting down: poll /proc until they are gone
         left = tagged_pids()
     for pid in left:
-        try:
+        with contextlib.suppress(ProcessLookupError):
             os.kill(pid, signal.SIGKILL)
-        except ProcessLookupError:
-            pass
     assert not left, f"test leaked processes: {left}"
 
 
@@ -108,10 +107,8 @@ class Procs:
         )
 
     def stop(self, p: subprocess.Popen[bytes], sig: int = signal.SIGTERM, timeout: float = 5.0) -> int:
-        try:
+        with contextlib.suppress(ProcessLookupError):
             os.killpg(p.pid, sig)
-        except ProcessLookupError:
-            pass
         try:
             return p.wait(timeout)
         except subprocess.TimeoutExpired:
@@ -121,18 +118,14 @@ class Procs:
     def close(self) -> None:
         for p in reversed(self.procs):
             if p.poll() is None:
-                try:
+                with contextlib.suppress(ProcessLookupError):
                     os.killpg(p.pid, signal.SIGTERM)
-                except ProcessLookupError:
-                    pass
         for p in self.procs:
             try:
                 p.wait(5)
             except subprocess.TimeoutExpired:
-                try:
+                with contextlib.suppress(ProcessLookupError):
                     os.killpg(p.pid, signal.SIGKILL)
-                except ProcessLookupError:
-                    pass
                 p.wait()
             for stream in (p.stdout, p.stderr):
                 if stream is not None:

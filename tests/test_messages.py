@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import math
 import typing
@@ -67,10 +68,8 @@ def test_every_kind_round_trips(kind: str, data: st.DataObject) -> None:
 @settings(max_examples=500, deadline=None)
 @given(st.binary(max_size=300))
 def test_arbitrary_bytes_give_message_error_or_a_valid_message(payload: bytes) -> None:
-    try:
+    with contextlib.suppress(MessageError):
         decode(payload)
-    except MessageError:
-        pass
 
 
 @settings(max_examples=300, deadline=None)
@@ -82,10 +81,8 @@ def test_arbitrary_bytes_give_message_error_or_a_valid_message(payload: bytes) -
 )
 def test_wrong_shapes_give_message_error(items: list[object]) -> None:
     payload = msgpack.packb(["force", *items])
-    try:
+    with contextlib.suppress(MessageError):
         decode(payload)
-    except MessageError:
-        pass
 
 
 @pytest.mark.parametrize("bad", [math.nan, math.inf, -math.inf])

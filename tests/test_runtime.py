@@ -8,12 +8,11 @@ import threading
 import time
 
 import msgpack
+from conftest import Inbox, Procs
 
 from subsume.bus import keys
 from subsume.bus.messages import Force, Header, Heading, Signal, Status, encode
 from subsume.bus.session import Bus
-
-from conftest import Inbox, Procs
 
 
 def publish(bus: Bus, key: str, msgs: list[bytes]) -> None:

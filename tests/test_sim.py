@@ -40,7 +40,9 @@ def test_a_wall_at_an_angle() -> None:
     t = np.array([-n[1], n[0]]) * 10
     r = sonar.read(ring, (0.0, 0.0, 0.0), R, segs((*(p - t), *(p + t))))
     # the sonar at 45° has 40° inside its cone: it reads the perpendicular distance
-    assert r[1] == pytest.approx(1.5 - R, abs=1e-9) or r[1] == pytest.approx(1.5 / math.cos(math.radians(5)) - R, rel=2e-3)
+    assert r[1] == pytest.approx(1.5 - R, abs=1e-9) or r[1] == pytest.approx(
+        1.5 / math.cos(math.radians(5)) - R, rel=2e-3
+    )
     assert min(r) == pytest.approx(r[1])
 
 
@@ -135,8 +137,11 @@ def test_shipped_worlds_load(name: str) -> None:
         ("wall = 3", "wall"),
         ('[[wall]]\npoints = [[0, 0], [1, "a"]]', "wall[0].points[1]"),
         ("[[wall]]\npoints = [[0, 0]]", "wall[0].points"),
-        ('[[wall]]\npoints = [[0, 0], [1, 1]]\n[[box]]\ncenter = [1, 1]\nsize = [0, 1]', "box[0].size"),
-        ("[[wall]]\npoints = [[0, 0], [1, 1]]\n[[mover]]\nsize = [1, 1]\npath = [[0, 0]]\nspeed = -1", "mover[0].speed"),
+        ("[[wall]]\npoints = [[0, 0], [1, 1]]\n[[box]]\ncenter = [1, 1]\nsize = [0, 1]", "box[0].size"),
+        (
+            "[[wall]]\npoints = [[0, 0], [1, 1]]\n[[mover]]\nsize = [1, 1]\npath = [[0, 0]]\nspeed = -1",
+            "mover[0].speed",
+        ),
         ("[[wall]]\npoints = [[0, 0], [1, 1]]\n[[room]]\npolygon = [[0, 0], [1, 0], [1, 1]]", "room[0].name"),
         ("colour = 'red'", "colour"),
         ('start = { x = "here" }\n[[wall]]\npoints = [[0, 0], [1, 1]]', "start.x"),

@@ -69,7 +69,8 @@ CASES = {
     "unknown port": ('[[wire]]\nfrom = "feelforce.farce"\nto = "runaway.force"', "wire[0].from", "no output 'farce'"),
     "type mismatch": ('[[wire]]\nfrom = "robot.sonar"\nto = "runaway.force"', "wire[0].to[0]", "sends sonar"),
     "fed twice": (
-        '[[wire]]\nfrom = "robot.odometry"\nto = "turn.odometry"\n[[wire]]\nfrom = "feelforce.force"\nto = "runaway.force"',
+        '[[wire]]\nfrom = "robot.odometry"\nto = "turn.odometry"\n'
+        '[[wire]]\nfrom = "feelforce.force"\nto = "runaway.force"',
         "wire[1].to[0]",
         "already fed",
     ),
