@@ -51,16 +51,42 @@ def rng(lo: float = -math.inf, hi: float = math.inf) -> Any:
 Validator = Callable[[Any], Any]
 
 
+def _bad_number(v: Any, lo: float, hi: float) -> MessageError:
+    if isinstance(v, bool) or not isinstance(v, (int, float)):
+        return MessageError(f"expected a number, got {type(v).__name__}")
+    if not math.isfinite(v):
+        return MessageError(f"non-finite number {v!r}")
+    return MessageError(f"{v!r} outside [{lo}, {hi}]")
+
+
 def _check_float(lo: float, hi: float) -> Validator:
+    # the hot path of every decode: type() identity checks and one chained comparison (NaN fails it;
+    # x - x is 0.0 only for a finite x)
     def check(v: Any) -> float:
-        if isinstance(v, bool) or not isinstance(v, (int, float)):
-            raise MessageError(f"expected a number, got {type(v).__name__}")
-        f = float(v)
-        if not math.isfinite(f):
-            raise MessageError(f"non-finite number {f!r}")
-        if not lo <= f <= hi:
-            raise MessageError(f"{f!r} outside [{lo}, {hi}]")
-        return f
+        t = type(v)
+        if t is not float:
+            if t is not int:
+                raise _bad_number(v, lo, hi)
+            v = float(v)
+        if lo <= v <= hi and v - v == 0.0:
+            return v
+        raise _bad_number(v, lo, hi)
+
+    return check
+
+
+def _check_floats(lo: float, hi: float) -> Validator:
+    def check(v: Any) -> tuple[float, ...]:
+        if type(v) is not list and type(v) is not tuple:
+            raise MessageError(f"expected a list, got {type(v).__name__}")
+        if len(v) > _MAX_SEQ:
+            raise MessageError(f"list of {len(v)} items (max {_MAX_SEQ})")
+        for x in v:
+            if type(x) is not float or not (lo <= x <= hi and x - x == 0.0):
+                if type(x) is int and lo <= x <= hi:
+                    continue
+                raise _bad_number(x, lo, hi)
+        return tuple(map(float, v))
 
     return check
 
@@ -129,6 +155,8 @@ def _validator(tp: Any, lo: float, hi: float) -> Validator:
     origin = typing.get_origin(tp)
     args = typing.get_args(tp)
     if origin is tuple and len(args) == 2 and args[1] is Ellipsis:
+        if args[0] is float:
+            return _check_floats(lo, hi)
         return _check_seq(_validator(args[0], lo, hi))
     if origin is dict:
         return _check_map

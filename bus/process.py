@@ -109,9 +109,13 @@ class BusProcess:
     def state(self) -> str:
         return "running"
 
+    def stuck(self) -> bool:
+        """True while the process's work is hung (then no heartbeat goes out: it shows stale)."""
+        return False
+
     def beat(self, force: bool = False) -> None:
         now = time.monotonic()
-        if not force and now < self._next_beat:
+        if not force and (now < self._next_beat or self.stuck()):
             return
         self._next_beat = now + HEARTBEAT
         st = Status(self.name, self.node, hostname(), os.getpid(), self.started, self.state(), dict(self.counters))

@@ -1,9 +1,11 @@
 """Runs one behaviour module as one OS process.
 
-Zenoh's callback threads only file each message into its port's single-slot register (the paper's
-"input ports hold the latest message"; an overwritten message is counted, never queued) and wake the
-loop. The loop owns the module: it applies reset and inhibit, steps the module on new input or when its
-timer falls due on the bus clock, and publishes what the step returns.
+A message is filed into its port's single-slot register (the paper's "input ports hold the latest
+message"; one overwritten before a step saw it is counted, never queued) and the module is stepped at
+once, on the Zenoh thread that delivered it, under the module's lock: no thread hop on the reflex path
+(a hop to the main loop cost ~0.2 ms per module, measured). The main loop steps the module when its
+timer falls due on the bus clock, and sends the heartbeat — unless a step has been running for too
+long, so a module whose step hangs goes stale even though Zenoh's threads keep its session alive.
 """
 
 from __future__ import annotations
@@ -20,7 +22,7 @@ from . import keys
 from .config import BusSettings
 from .mediation import SeqFilter
 from .messages import Message, Signal, decode
-from .process import BusProcess
+from .process import STALE_AFTER, BusProcess
 
 log = logging.getLogger("subsume.runner")
 
@@ -41,7 +43,9 @@ class ModuleRunner(BusProcess):
         self.module = module
         self.node = node or type(module).__name__.lower()
         self.ports = Ports(type(module).inputs)
-        self._lock = threading.Lock()
+        self._lock = threading.Lock()  # guards the pending registers
+        self._step_lock = threading.Lock()  # one step at a time
+        self._stepping_since: float | None = None
         self._pending: dict[str, Slot] = {}
         self._reset_requested = False
         self._inhibited_until = -math.inf
@@ -77,9 +81,22 @@ class ModuleRunner(BusProcess):
                     self.counters["overwritten"] += 1
                 self._pending[port] = Slot(msg, header, self.clock.now())
                 self.counters["in"] += 1
-            self.wake.set()
+            self.step_now()
 
         return handler
+
+    def step_now(self) -> None:
+        """Step at once with whatever is pending (from a Zenoh thread, or the loop)."""
+        with self._step_lock:
+            self._stepping_since = time.monotonic()
+            try:
+                self.step_once()
+            finally:
+                self._stepping_since = None
+
+    def stuck(self) -> bool:
+        since = self._stepping_since
+        return since is not None and time.monotonic() - since > STALE_AFTER / 2
 
     def _on_reset_wire(self, _key: str, payload: bytes) -> None:
         try:
@@ -89,7 +106,7 @@ class ModuleRunner(BusProcess):
             return
         with self._lock:
             self._reset_requested = True
-        self.wake.set()
+        self.step_now()
 
     def control(self, cmd: str, msg: Message) -> None:
         if cmd == "reset":
@@ -156,21 +173,16 @@ class ModuleRunner(BusProcess):
             return None
         return self.clock.wall(self._next_timer - self.clock.now())
 
+    def _timer_step(self) -> float | None:
+        with self._step_lock:
+            return self.step_once()
+
     def run(self) -> int:
         self.install_signals()
         self.announce()
         log.info("%s (%s) running, pid-wide clock %s", self.name, self.node, self.clock.mode)
         try:
-            self.loop(self.step_once)
+            self.loop(self._timer_step)
         finally:
             self.close()
         return 0
-
-
-def wait_clock(runner: BusProcess, timeout: float) -> bool:
-    """Block until the bus clock is ready (a sim clock arrived) or ``timeout`` wall seconds pass."""
-    deadline = time.monotonic() + timeout
-    while time.monotonic() < deadline and not runner.stop.is_set():
-        if runner.clock.ready.wait(0.1):
-            return True
-    return runner.clock.ready.is_set()

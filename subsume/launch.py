@@ -1,6 +1,7 @@
 """Starting and stopping subsume processes: the launcher behind ``subsume up`` and ``subsume sim run``.
 
-Every child is a ``python -m subsume ...`` process in its own session (so a terminal's Ctrl-C reaches
+Every child is a ``python -m subsume.procs ...`` process (the lean entry point: no CLI framework)
+in its own session (so a terminal's Ctrl-C reaches
 only the launcher, which then stops the children in order), with the kernel told to SIGTERM it if the
 launcher itself dies: no orphans, even after a SIGKILL of the launcher.
 """
@@ -61,7 +62,7 @@ class Launcher:
         self._lock = threading.Lock()
 
     def spawn(self, name: str, args: Sequence[str]) -> Child:
-        argv = [sys.executable, "-m", "subsume", *args]
+        argv = [sys.executable, "-m", "subsume.procs", *args]
         out: int | object = subprocess.DEVNULL
         if self.log_dir:
             os.makedirs(self.log_dir, exist_ok=True)

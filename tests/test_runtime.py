@@ -68,7 +68,7 @@ def test_a_module_process_steps_on_input_and_honours_inhibit_and_reset(router: P
     assert isinstance(h, Heading) and abs(h.angle + 1.5708) < 1e-3
     # inhibit for 1 s: no output however much input
     bus.put(keys.control("robot", "runaway", "inhibit"), encode(Signal(1.0), Header("test", 0, 0.0)))
-    st = last_status(bus, "runaway")
+    assert wait_for_status(bus, "runaway", lambda s: s.state.startswith("inhibited"))
     deadline = time.monotonic() + 0.6
     n0 = len(out.items)
     while time.monotonic() < deadline:
@@ -77,8 +77,7 @@ def test_a_module_process_steps_on_input_and_honours_inhibit_and_reset(router: P
         time.sleep(0.02)  # a paced stream of input, not a synchronisation
     # allow the messages already in flight before the inhibit landed
     assert len(out.items) - n0 <= 3
-    st = last_status(bus, "runaway")
-    assert st.counters["inhibited"] > 5 and st.state.startswith("inhibited")
+    assert wait_for_status(bus, "runaway", lambda s: s.counters["inhibited"] > 5)
     # reset: back to nil
     bus.put(keys.control("robot", "runaway", "reset"), encode(Signal(0.0), Header("test", 1, 0.0)))
     assert wait_for_status(bus, "runaway", lambda s: s.counters["resets"] >= 1)

@@ -3,9 +3,6 @@
 from __future__ import annotations
 
 import functools
-import logging
-import os
-import sys
 from collections.abc import Callable
 from typing import Annotated, Any, TypeVar
 
@@ -38,15 +35,6 @@ def settings(
     return config.resolve(config_file=zenoh_config, mode=mode, connect=connect or (), listen=listen or ())
 
 
-def setup_logging(verbose: bool = False) -> None:
-    level = os.environ.get("SUBSUME_LOG", "DEBUG" if verbose else "INFO").upper()
-    logging.basicConfig(
-        level=getattr(logging, level, logging.INFO),
-        format="%(asctime)s %(levelname)s %(name)s: %(message)s",
-        stream=sys.stderr,
-    )
-
-
 def fail(message: str, code: int = 2) -> typer.Exit:
     typer.secho(f"error: {message}", fg=typer.colors.RED, err=True)
     return typer.Exit(code)
@@ -67,13 +55,3 @@ def errors(fn: F) -> F:
             raise fail(str(err), 1) from None
 
     return wrapper  # type: ignore[return-value]
-
-
-def parse_params(items: list[str] | None) -> dict[str, str]:
-    out = {}
-    for item in items or []:
-        k, sep, v = item.partition("=")
-        if not sep or not k:
-            raise ConfigError(f"--param {item!r}: write NAME=VALUE", entry="--param")
-        out[k] = v
-    return out

@@ -242,10 +242,11 @@ SIGNALS = {
 
 
 def process_name(argv: list[str]) -> tuple[str, str] | None:
-    """(robot, process name) of a ``python -m subsume ...`` command line, or None."""
-    if "subsume" not in argv:
+    """(robot, process name) of a ``python -m subsume[.procs] ...`` command line, or None."""
+    at = next((i for i, a in enumerate(argv) if a in ("subsume", "subsume.procs") or a.endswith("/subsume")), None)
+    if at is None:
         return None
-    rest = argv[argv.index("subsume") + 1 :]
+    rest = argv[at + 1 :]
     if not rest:
         return None
     robot = rest[rest.index("--robot") + 1] if "--robot" in rest[:-1] else "robot"

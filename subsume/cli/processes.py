@@ -1,28 +1,20 @@
-"""The entry points of the processes themselves: one module, the mediator, the hardware adapter, the
-embedded router. ``subsume up`` starts these; a deployment can start them one by one on any host."""
+"""The process commands: one module, the mediator, the hardware adapter, the embedded router.
+``subsume up`` starts these (through the lean ``subsume.procs``); a deployment can start them one by
+one on any host."""
 
 from __future__ import annotations
 
-import logging
-import signal
-import threading
 from typing import Annotated
 
 import typer
 
-from .. import wiring
-from ..bus import config as busconfig
-from ..errors import ConfigError
-from .common import Connect, Listen, Mode, Robot, ZenohConfig, errors, parse_params, settings, setup_logging
-
-log = logging.getLogger("subsume")
+from .. import procs
+from .common import Connect, Listen, Mode, Robot, ZenohConfig, errors
 
 Clock = Annotated[
     str,
     typer.Option(
-        "--clock",
-        envvar="SUBSUME_CLOCK",
-        help="auto: sim time once a simulator publishes it; sim: wait for it; wall.",
+        "--clock", envvar="SUBSUME_CLOCK", help="auto: sim time once a simulator publishes it; sim: wait for it; wall."
     ),
 ]
 SystemOpt = Annotated[
@@ -30,10 +22,16 @@ SystemOpt = Annotated[
 ]
 
 
-def _check_clock(clock: str) -> str:
-    if clock not in ("auto", "sim", "wall"):
-        raise ConfigError(f"--clock {clock!r}: expected auto, sim or wall", entry="--clock")
-    return clock
+def _common(
+    system: str,
+    robot: str,
+    clock: str,
+    zenoh_config: str | None,
+    mode: str | None,
+    connect: list[str] | None,
+    listen: list[str] | None,
+) -> procs.Common:
+    return procs.Common(system, robot, clock, zenoh_config, mode, connect or [], listen or [])
 
 
 @errors
@@ -49,27 +47,8 @@ def node(
     listen: Listen = None,
 ) -> None:
     """Run one behaviour module of a system as this process."""
-    from ..bus.runner import ModuleRunner
-
-    setup_logging()
-    sysm = wiring.load(system, robot)
-    spec = sysm.modules.get(module)
-    if spec is None or module == wiring.ROBOT:
-        names = ", ".join(m for m in sysm.modules if m != wiring.ROBOT)
-        raise ConfigError(f"system {sysm.name!r} has no module {module!r}; it has {names}", entry=module)
-    params = {**spec.params, **parse_params(param)}
-    spec.cls.make_params(params, where="--param")
-    runner = ModuleRunner(
-        settings(zenoh_config, mode, connect, listen),
-        robot,
-        module,
-        spec.cls(**params),
-        sysm.routes(module),
-        sysm.reset_keys(module),
-        clock_mode=_check_clock(clock),
-        node=spec.node,
-    )
-    raise typer.Exit(runner.run())
+    c = _common(system, robot, clock, zenoh_config, mode, connect, listen)
+    raise typer.Exit(procs.run_node(c, module, param))
 
 
 @errors
@@ -84,18 +63,8 @@ def mediator(
     listen: Listen = None,
 ) -> None:
     """Run the mediator (suppressor and inhibitor nodes) for one host."""
-    from ..bus.mediator import Mediator
-
-    setup_logging()
-    sysm = wiring.load(system, robot)
-    med = Mediator(
-        settings(zenoh_config, mode, connect, listen),
-        robot,
-        sysm.mediation_plan(host),
-        host,
-        _check_clock(clock),
-    )
-    raise typer.Exit(med.run())
+    c = _common(system, robot, clock, zenoh_config, mode, connect, listen)
+    raise typer.Exit(procs.run_mediator(c, host))
 
 
 @errors
@@ -118,37 +87,9 @@ def adapter(
     listen: Listen = None,
 ) -> None:
     """Run the hardware adapter: the only process that touches the (simulated or real) base."""
-    from ..hardware import backend_class
-    from ..hardware.adapter import Adapter
-    from ..hardware.base import MotorBase
-    from ..sim import world as worlds
-
-    setup_logging()
-    if not (speed > 0 and speed < 1e4):
-        raise ConfigError(f"--speed {speed}: must be > 0", entry="--speed")
-    if not watchdog > 0:
-        raise ConfigError(f"--watchdog {watchdog}: must be > 0", entry="--watchdog")
-    sysm = wiring.load(system, robot)
-    backend_class(backend)  # an unknown backend, or one whose package is missing, fails here
-    base: MotorBase
-    if backend == "sim":
-        from ..hardware.simbase import sim_base
-
-        base = sim_base(worlds.load(world), seed=seed, noise=noise)
-    else:
-        raise ConfigError(f"backend {backend!r} cannot be configured from the command line yet", entry="--backend")
-    ad = Adapter(
-        settings(zenoh_config, mode, connect, listen),
-        robot,
-        base,
-        sysm.routes(wiring.ROBOT),
-        watchdog=watchdog,
-        speed=speed,
-        duration=duration,
-        track=track,
-        meta={"system": sysm.name, "seed": seed},
-    )
-    raise typer.Exit(ad.run())
+    c = _common(system, robot, "auto", zenoh_config, mode, connect, listen)
+    a = procs.AdapterOptions(backend, world, seed, speed, duration, watchdog, track, noise)
+    raise typer.Exit(procs.run_adapter(c, a))
 
 
 @errors
@@ -159,14 +100,4 @@ def router(
     zenoh_config: ZenohConfig = None,
 ) -> None:
     """Run a Zenoh router (the embedded default bus: loopback only, no scouting)."""
-    from ..bus.session import Bus
-
-    setup_logging()
-    endpoints = listen or [busconfig.DEFAULT_ROUTER]
-    bus = Bus.open_router(endpoints, zenoh_config)
-    log.info("router %s listening on %s", bus.zid, ", ".join(endpoints))
-    done = threading.Event()
-    signal.signal(signal.SIGTERM, lambda *_: done.set())
-    signal.signal(signal.SIGINT, lambda *_: done.set())
-    done.wait()
-    bus.close()
+    raise typer.Exit(procs.run_router(listen, zenoh_config))

@@ -1,0 +1,43 @@
+"""The baseline: a raw zenoh-python relay, put→callback→put, with the same session config as subsume's.
+
+Usage: python raw_relay.py IN_KEY OUT_KEY   (bus settings from the SUBSUME_ZENOH_* environment)
+"""
+
+from __future__ import annotations
+
+import os
+import signal
+import sys
+import threading
+
+import zenoh
+
+from subsume.bus import config
+
+
+def main() -> None:
+    src, dst = sys.argv[1], sys.argv[2]
+    session = zenoh.open(config.build(config.resolve()))
+    pub = session.declare_publisher(dst)
+
+    if os.environ.get("RAW_RELAY_CODEC"):  # for finding where the time goes: raw Zenoh + the codec
+        from subsume.bus.messages import decode, encode
+
+        def relay(sample: zenoh.Sample) -> None:
+            h, m = decode(sample.payload.to_bytes())
+            pub.put(encode(m, h))
+    else:
+
+        def relay(sample: zenoh.Sample) -> None:
+            pub.put(sample.payload.to_bytes())
+
+    session.declare_subscriber(src, relay)
+    session.liveliness().declare_token(dst.replace("/", "_") + "/alive")
+    done = threading.Event()
+    signal.signal(signal.SIGTERM, lambda *_: done.set())
+    done.wait()
+    session.close()
+
+
+if __name__ == "__main__":
+    main()
