@@ -32,7 +32,7 @@ def main() -> None:
             pub.put(sample.payload.to_bytes())
 
     session.declare_subscriber(src, relay)
-    session.liveliness().declare_token(dst.replace("/", "_") + "/alive")
+    token = session.liveliness().declare_token(dst.replace("/", "_") + "/alive")  # noqa: F841 - kept alive
     done = threading.Event()
     signal.signal(signal.SIGTERM, lambda *_: done.set())
     done.wait()

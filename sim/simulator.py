@@ -133,8 +133,9 @@ class Simulator:
         dt = self.dt
         s = self.spec
         v_cmd, w_cmd = self._cmd
-        self._v += float(np.clip(v_cmd - self._v, -s.accel * dt, s.accel * dt))
-        self._w += float(np.clip(w_cmd - self._w, -s.alpha * dt, s.alpha * dt))
+        dv, dw = s.accel * dt, s.alpha * dt
+        self._v += max(-dv, min(dv, v_cmd - self._v))
+        self._w += max(-dw, min(dw, w_cmd - self._w))
         th = self.body.angle
         self.body.velocity = (self._v * math.cos(th), self._v * math.sin(th))
         self.body.angular_velocity = self._w
@@ -181,25 +182,33 @@ class Simulator:
             extra += [[a.x, a.y, b.x, b.y] for a, b in zip(vs, vs[1:] + vs[:1], strict=True)]
         return np.vstack([self._static, np.array(extra)])
 
-    def clearance(self) -> float:
-        """Distance from the robot's surface to the nearest segment (negative when touching)."""
-        segs = self.segments()
+    def _distances(self, segs: np.ndarray) -> np.ndarray:
+        """Distance from the robot's centre to each segment."""
         x, y = self.body.position
         a, b = segs[:, :2], segs[:, 2:]
         ab = b - a
         t = np.clip(((np.array([x, y]) - a) * ab).sum(1) / np.maximum((ab * ab).sum(1), 1e-12), 0, 1)
         nearest = a + ab * t[:, None]
-        return float(np.hypot(nearest[:, 0] - x, nearest[:, 1] - y).min() - self.spec.radius)
+        out: np.ndarray = np.hypot(nearest[:, 0] - x, nearest[:, 1] - y)
+        return out
+
+    def clearance(self) -> float:
+        """Distance from the robot's surface to the nearest surface (negative when touching)."""
+        return float(self._distances(self.segments()).min() - self.spec.radius)
 
     def read(self) -> Readings:
         """Sense: one sonar frame, odometry, encoders and the bump switch; and record ground truth."""
         x, y, th = self.pose
-        ranges = sonar.read(self.ring, (x, y, th), self.spec.radius, self.segments(), self.rng)
+        segs = self.segments()
+        dist = self._distances(segs)
+        # only what is within the sonars' reach can echo: cast against those segments alone
+        near = segs[dist <= self.ring.max_range + self.spec.radius]
+        ranges = sonar.read(self.ring, (x, y, th), self.spec.radius, near, self.rng)
         ox, oy, oth, os_ = self._odo
         tr = self.track
         tr.t.append(self.t)
         tr.x.append(x)
         tr.y.append(y)
         tr.theta.append(th)
-        tr.clearance.append(self.clearance())
+        tr.clearance.append(float(dist.min() - self.spec.radius))
         return Readings(self.t, ranges, (ox, oy, oth, os_, self._v, self._w), self.encoders, self.contacts > 0)

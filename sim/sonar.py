@@ -7,6 +7,7 @@ only a long return when the cone fits through the gap: from far away the door's 
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass
 
@@ -26,10 +27,16 @@ class SonarRing:
 
     def directions(self) -> NDArray[np.float64]:
         """Ray angles (robot frame), shape (count, rays)."""
-        centers = self.angle0 + np.arange(self.count) * (2 * math.pi / self.count)
-        offs = np.linspace(-self.beam / 2, self.beam / 2, self.rays)
-        out: NDArray[np.float64] = centers[:, None] + offs[None, :]
-        return out
+        return _directions(self.count, self.beam, self.angle0, self.rays)
+
+
+@functools.lru_cache(maxsize=16)
+def _directions(count: int, beam: float, angle0: float, rays: int) -> NDArray[np.float64]:
+    centers = angle0 + np.arange(count) * (2 * math.pi / count)
+    offs = np.linspace(-beam / 2, beam / 2, rays)
+    out: NDArray[np.float64] = centers[:, None] + offs[None, :]
+    out.setflags(write=False)
+    return out
 
 
 def cast(

@@ -1,0 +1,94 @@
+"""Reflex latency: from a sonar frame published by the robot to the motor command it causes arriving
+back at the robot — FEELFORCE → RUNAWAY → mediator → TURN → robot, 5 hops — with the whole level-2
+wandering system (14 module processes and the mediator) running on these 2 cores. Beside it, raw
+Zenoh through 5 relay processes in the same run, interleaved frame by frame.
+
+    python benchmarks/reflex.py [--frames 400]
+
+The benchmark plays the robot: it publishes sonar frames at 20 Hz with an obstacle 0.2 m ahead (so
+RUNAWAY fires on every frame) and listens to TURN's motor output.
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import sys
+import threading
+import time
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
+
+from benchmarks.common import RESULTS, bus_with_router, histogram, line, wait_tokens
+from subsume import wiring
+from subsume.bus import keys
+from subsume.bus.messages import Header, Odometry, Sonar, encode
+
+SYSTEM = "explore"
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--frames", type=int, default=400)
+    args = ap.parse_args()
+    system = wiring.load(SYSTEM)
+    modules = [m for m in system.modules if m != wiring.ROBOT]
+    with bus_with_router("peer") as (kids, bus, _):
+        kids.procs_("mediator", "--system", SYSTEM, "--clock", "wall")
+        for m in modules:
+            kids.procs_("node", m, "--system", SYSTEM, "--clock", "wall")
+        raw = [f"bench/raw/{i}" for i in range(6)]
+        for i in range(5):
+            kids.start([sys.executable, str(Path(__file__).parent / "raw_relay.py"), raw[i], raw[i + 1]])
+        wait_tokens(bus, keys.alive("robot"), len(modules) + 1)
+        time.sleep(1.0)  # warm-up: peer links form
+
+        lock = threading.Lock()
+        sent: dict[str, float] = {}
+        lat: dict[str, list[float]] = {"reflex": [], "raw": []}
+
+        def arrived(kind: str) -> None:
+            t = time.perf_counter()
+            with lock:
+                t0 = sent.pop(kind, None)
+                if t0 is not None:
+                    lat[kind].append(t - t0)
+
+        bus.subscribe(keys.out("robot", "turn", "turn"), lambda _k, _p: arrived("reflex"))
+        bus.subscribe(raw[-1], lambda _k, _p: arrived("raw"))
+        bus.put(keys.out("robot", "robot", "odometry"), encode(Odometry(0, 0, 0, 0, 0, 0), Header("robot", 0, 0.0, 1)))
+        ranges = [3.0] * 12
+        ranges[0] = ranges[11] = 0.2  # something close in front: RUNAWAY fires on every frame
+        frame = Sonar(tuple(ranges), 6.0, math.radians(15))
+        t_next = time.perf_counter()
+        for k in range(args.frames + 40):
+            payload = encode(frame, Header("robot", k, time.time(), 1))
+            with lock:
+                sent["reflex"] = time.perf_counter()
+            bus.put(keys.out("robot", "robot", "sonar"), payload)
+            time.sleep(0.025)  # half a frame later, the raw chain gets the same payload
+            with lock:
+                sent.pop("reflex", None)  # a frame whose reflex did not answer in 25 ms is not counted
+                sent["raw"] = time.perf_counter()
+            bus.put(raw[0], payload)
+            t_next += 0.05
+            time.sleep(max(0.0, t_next - time.perf_counter()))
+            with lock:
+                sent.pop("raw", None)
+            if k == 39:
+                lat["reflex"].clear()
+                lat["raw"].clear()  # the first 2 s are warm-up
+    print(line(f"raw zenoh, 5 hops, 20 Hz, beside {len(modules) + 1} processes", lat["raw"]))
+    print(line("reflex: sonar -> motor command, 5 hops", lat["reflex"], lat["raw"]))
+    print(f"frames answered: reflex {len(lat['reflex'])}/{args.frames}, raw {len(lat['raw'])}/{args.frames}")
+    histogram(
+        RESULTS / "reflex.png",
+        {"reflex": lat["reflex"], "raw zenoh": lat["raw"]},
+        "sonar frame to motor command, 20 Hz",
+    )
+    print(f"plot: {RESULTS / 'reflex.png'}")
+
+
+if __name__ == "__main__":
+    main()
