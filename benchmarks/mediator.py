@@ -146,10 +146,10 @@ def reversion(kids, bus, folder: Path, trials: int) -> list[float]:  # type: ign
         stop = threading.Event()
         last = [0.0]
 
-        def suppress(stop: threading.Event = stop, last: list[float] = last) -> None:
-            k = 0
+        def suppress(stop: threading.Event = stop, last: list[float] = last, boot: int = 7 + seq) -> None:
+            k = 0  # each trial is a new "boot" of the suppressor, as a restarted module would be
             while not stop.wait(0.02):
-                bus.put(sup, encode(Sonar((1.0,) * 12, 6.0, 0.0), Header("c0", k, 0.0, 7 + seq)))
+                bus.put(sup, encode(Sonar((1.0,) * 12, 6.0, 0.0), Header("c0", k, 0.0, boot)))
                 last[0] = time.perf_counter()
                 k += 1
 
