@@ -27,6 +27,7 @@ class Status(Module):
         super().reset()
         self.ref: tuple[float, float, float] | None = None
         self.last_report = -math.inf
+        self.last_busy = -math.inf
 
     def motion(self, odo: Odometry) -> Motion | None:
         if self.ref is None:
@@ -49,8 +50,9 @@ class Status(Module):
         was = self.state
         self.state = "busy" if busy else NIL
         out: Outputs = {}
-        if was != self.state or not (ports.new("odometry")):
-            out["busy"] = Busy(busy)  # on every change, and on the timer as a refresh
+        if was != self.state or now - self.last_busy >= self.period:
+            out["busy"] = Busy(busy)  # on every change, and every period as a refresh
+            self.last_busy = now
         completed = was == "busy" and not busy
         if completed or (busy and now - self.last_report >= self.p.report):
             m = self.motion(odo)

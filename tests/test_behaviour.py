@@ -1,0 +1,214 @@
+"""The paper's robots, measured in the simulator.
+
+Most runs use the lock-step executor (the same modules, wiring and mediation logic in one process,
+no latency) so that sim-minutes and several seeds fit in a test run; the last tests run the real
+thing — every module its own process on Zenoh — for shorter runs.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+from conftest import ROOT, Inbox, Procs, wait_listening
+from test_runtime import wait_alive
+
+from subsume import wiring
+from subsume.bus import keys
+from subsume.hardware.simbase import sim_base
+from subsume.lockstep import Lockstep
+from subsume.sim import score, world
+
+
+def run(system: str, world_name: str, seconds: float, seed: int, **params: dict[str, object]) -> tuple[Lockstep, dict]:
+    s = wiring.load(system)
+    for mod, p in params.items():
+        s.modules[mod].params.update(p)
+    if "wander" in s.modules:
+        s.modules["wander"].params.setdefault("seed", seed)
+    w = world.load(world_name)
+    L = Lockstep(s, sim_base(w, seed=seed))
+    L.run(seconds)
+    return L, report(L)
+
+
+def report(L: Lockstep) -> dict:
+    sim = L.base.sim
+    tr = sim.track
+    return score.score(sim.world, {"x": tr.x, "y": tr.y, "clearance": tr.clearance, "collisions": sim.collisions})
+
+
+@pytest.mark.parametrize("seed", range(3))
+def test_level0_flees_an_obstacle_coming_at_it_and_never_collides(seed: int) -> None:
+    L, rep = run("level0", "flee", 60.0, seed)
+    assert rep["collisions"] == 0
+    assert rep["path_length_m"] > 0.5, "it fled"
+    # the box ends 3.5 m from the west wall along y = 0.9: the robot is not in its way
+    x, y, _ = L.base.sim.pose
+    assert not (x > 3.2 and y < 1.5)
+
+
+@pytest.mark.parametrize("seed", range(3))
+def test_an_obstacle_jumping_into_the_path_halts_forward_motion_then_the_robot_turns_away(seed: int) -> None:
+    s = wiring.load("wander")
+    s.modules["wander"].params.update(spread=0.0, period=30.0)  # drive straight east
+    L = Lockstep(s, sim_base(world.load("jump"), seed=seed))
+    halts: list[tuple[float, float]] = []
+    L.taps.append(
+        lambda t, src, m: (
+            halts.append((t, L.base.sim.track.clearance[-1])) if src == "collide.halt" and m.active else None
+        )
+    )  # type: ignore[attr-defined]
+    L.run(15.0)
+    rep = report(L)
+    assert rep["collisions"] == 0
+    sim = L.base.sim
+    if halts:  # when the box lands in front: stopped short of it
+        assert halts[0][1] > 0.1
+    # and then it turned away from the box and drove off
+    assert abs(math.remainder(sim.pose[2], 2 * math.pi)) > math.pi / 2
+    assert sim.pose[0] < 3.0
+
+
+@pytest.mark.parametrize("seed", range(5))
+def test_wander_explores_the_suite_for_10_minutes_without_collision(seed: int) -> None:
+    _, rep = run("wander", "suite", 600.0, seed)
+    assert rep["collisions"] == 0
+    assert rep["rooms_visited"][0] == "corridor" and len(rep["rooms_visited"]) >= 2, "it leaves its start room"
+
+
+def test_level2_finds_freeways_and_travels_them() -> None:
+    s = wiring.load("explore")
+    s.modules["wander"].params["seed"] = 1
+    L = Lockstep(s, sim_base(world.load("suite"), seed=1))
+    seen: dict[str, int] = {}
+    L.taps.append(lambda t, src, m: seen.__setitem__(src, seen.get(src, 0) + 1))
+    L.run(600.0)
+    rep = report(L)
+    assert rep["collisions"] == 0
+    assert seen.get("look.goal", 0) >= 3, "LOOK found freeways"
+    assert seen.get("pathplan.attract", 0) >= 20, "PATHPLAN drove to them"
+    assert seen.get("pathplan.done", 0) >= 1, "and reached at least one"
+    assert "large" in rep["rooms_visited"]
+
+
+def test_degradation_kill_and_revive_layers_mid_run() -> None:
+    s = wiring.load("explore")
+    s.modules["wander"].params["seed"] = 2
+    L = Lockstep(s, sim_base(world.load("suite"), seed=2))
+    heard: list[tuple[float, str]] = []
+    L.taps.append(lambda t, src, m: heard.append((t, src)))
+    L.run(120.0)
+    level2 = [m for m, spec in s.modules.items() if spec.layer == "explore"]
+    for m in level2:
+        L.kill(m)
+    L.run(240.0)  # level 2 gone: wandering resumes
+    assert any(src == "avoid.heading" and 120 < t < 240 for t, src in heard)
+    for m in ("wander", "avoid"):
+        L.kill(m)
+    L.run(360.0)  # only level 0: RUNAWAY alone keeps it safe
+    assert not any(src in ("avoid.heading", "wander.attract") and 241 < t < 360 for t, src in heard)
+    for m in ["wander", "avoid", *level2]:
+        L.revive(m)
+    L.run(480.0)  # restarted, they take over again
+    assert any(src == "avoid.heading" and t > 360 for t, src in heard)
+    assert any(src == "look.goal" and t > 360 for t, src in heard) or any(
+        src == "whenlook.look" and t > 360 for t, src in heard
+    )
+    assert report(L)["collisions"] == 0
+
+
+# -- the real thing: every module its own process ---------------------------------------------------
+
+
+def sim_run(procs: Procs, tmp: Path, *args: str) -> dict:
+    # the launcher brings its own embedded router, on the port this test owns
+    r = procs.run(
+        "sim",
+        "run",
+        "--report",
+        str(tmp / "r.json"),
+        "--plot",
+        str(tmp / "r.png"),
+        "--port",
+        str(procs.port),
+        *args,
+        timeout=240,
+        env={"SUBSUME_ZENOH_CONNECT": ""},
+    )
+    assert r.returncode == 0, r.stderr[-2000:]
+    return json.loads((tmp / "r.json").read_text())
+
+
+def test_sim_run_with_every_module_a_process(procs: Procs, tmp_path: Path) -> None:
+    rep = sim_run(procs, tmp_path, "--system", "explore", "--duration", "60", "--speed", "4", "--seed", "1")
+    assert rep["collisions"] == 0
+    assert rep["sim_time_s"] >= 59.9
+    assert len(rep["modules_alive_at_end"]) == 15  # 14 modules and the mediator (the adapter ended the run)
+    assert rep["path_length_m"] > 1.0
+    assert (tmp_path / "r.png").stat().st_size > 10_000
+    for field in ("min_clearance_m", "rooms_visited", "door_passages", "coverage", "wall_time_s", "commands_clamped"):
+        assert field in rep
+
+
+def test_killing_layers_of_a_running_robot_degrades_gracefully(procs: Procs, tmp_path: Path) -> None:
+    """SIGKILL WANDER and AVOID mid-run: level 0 keeps the robot safe; the run completes."""
+    cmd = [
+        sys.executable,
+        "-m",
+        "subsume",
+        "sim",
+        "run",
+        "--system",
+        "explore",
+        "--duration",
+        "90",
+        "--speed",
+        "3",
+        "--seed",
+        "3",
+        "--report",
+        str(tmp_path / "r.json"),
+        "--plot",
+        "",
+        "--port",
+        str(procs.port),
+    ]
+    runner = subprocess.Popen(
+        cmd,
+        env={**procs.env, "SUBSUME_ZENOH_CONNECT": ""},
+        cwd=ROOT,
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.PIPE,
+        start_new_session=True,
+    )
+    procs.procs.append(runner)
+    from subsume.bus.config import BusSettings
+    from subsume.bus.session import Bus
+
+    wait_listening(procs.port, 30.0)  # the launcher's router comes up first
+    bus = Bus.open(BusSettings(mode="client", connect=[procs.endpoint]))
+    try:
+        assert wait_alive(bus, "robot", 60)
+        turns = Inbox()
+        bus.subscribe(keys.mediated("robot", "turn", "heading"), turns)
+        assert turns.wait(lambda items: any(h.src == "avoid" for _, h, _ in items), 60)  # type: ignore[attr-defined]
+        for m in ("avoid", "wander"):
+            r = procs.run("kill", m, "--signal", "KILL")
+            assert r.returncode == 0, r.stderr
+        n = len(turns.items)
+        # after the kill only RUNAWAY's headings reach TURN (if anything comes too close)
+        turns.wait(lambda items: len(items) > n + 3, 10)
+        later = [h.src for _, h, _ in turns.items[n + 1 :]]  # type: ignore[attr-defined]
+        assert "avoid" not in later
+    finally:
+        bus.close()
+    assert runner.wait(200) == 0, runner.stderr.read().decode()[-2000:] if runner.stderr else ""
+    rep = json.loads((tmp_path / "r.json").read_text())
+    assert rep["collisions"] == 0
+    assert "avoid" not in rep["modules_alive_at_end"] and "wander" not in rep["modules_alive_at_end"]
+    assert "turn" in rep["modules_alive_at_end"]
