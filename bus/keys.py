@@ -10,6 +10,7 @@ All keys live under ``subsume/<robot>/`` so that two robots on one bus never cro
     subsume/<robot>/alive/<process>        liveliness tokens
     subsume/<robot>/hw/estop               emergency stop for the hardware adapter
     subsume/<robot>/sim/<topic>            simulator-only ground truth (pose, collisions) for scoring
+    subsume/<robot>/system                 a layer was attached or taken down: every process re-routes
 
 Unmediated wires cost no hop: the sink subscribes straight to the source's ``out`` key. A wire that a
 suppressor or inhibitor acts on is re-published by the mediator of the sink's host on the sink's ``in``
@@ -69,6 +70,10 @@ def estop(robot: str) -> str:
 
 def sim(robot: str, topic: str) -> str:
     return f"{PREFIX}/{robot}/sim/{topic}"
+
+
+def system(robot: str) -> str:
+    return f"{PREFIX}/{robot}/system"
 
 
 def last_chunk(key: str) -> str:

@@ -31,22 +31,51 @@ log = logging.getLogger("subsume.mediator")
 class Mediator(BusProcess):
     node = "mediator"
 
-    def __init__(self, settings: BusSettings, robot: str, plan: Plan, host: str, clock_mode: str = "auto") -> None:
+    def __init__(
+        self,
+        settings: BusSettings,
+        robot: str,
+        plan: Plan,
+        host: str,
+        clock_mode: str = "auto",
+        plan_for: Callable[[str], Plan] | None = None,
+    ) -> None:
         super().__init__(settings, robot, f"mediator@{host}", clock_mode)
         self.host = host
-        self.plan = plan
+        self.plan_for = plan_for
+        self.plan = Plan()
         self._lock = threading.Lock()
         self._epoch = self.clock.epoch
-        self._pubs_by_sink: dict[str, Publisher] = {
-            sink: self.bus.publisher(key) for sink, key in plan.sink_keys.items()
-        }
+        self._pubs_by_sink: dict[str, Publisher] = {}
         self._wires_pub = self.bus.publisher(keys.status(robot, f"wires@{host}"))
         self.counters.update({"passed": 0, "suppressed": 0, "inhibited": 0})
         self._filters: dict[str, SeqFilter] = {}
+        self._subs: list[object] = []
+        self.replan(plan)
+
+    def replan(self, plan: Plan) -> None:
+        """Mediate per ``plan`` from now on. An input whose sources are unchanged keeps its hold state,
+        so attaching a layer elsewhere does not disturb who controls this wire."""
+        for sub in self._subs:
+            self.bus.unsubscribe(sub)
+        self._subs.clear()
+        with self._lock:
+            for sink, mi in plan.inputs.items():
+                old = self.plan.inputs.get(sink)
+                if old is not None and [s.port for s in old.sources] == [s.port for s in mi.sources]:
+                    plan.inputs[sink] = old
+            self.plan = plan
+            for sink, key in plan.sink_keys.items():
+                if sink not in self._pubs_by_sink:
+                    self._pubs_by_sink[sink] = self.bus.publisher(key)
         for src in sorted(set(plan.feeds) | set(plan.inhibits)):
             mod, port = src.split(".")
-            self._filters[src] = SeqFilter()
-            self.bus.subscribe(keys.out(robot, mod, port), self._handler(src))
+            self._filters.setdefault(src, SeqFilter())
+            self._subs.append(self.bus.subscribe(keys.out(self.robot, mod, port), self._handler(src)))
+
+    def rewire(self, system: str) -> None:
+        if self.plan_for is not None:
+            self.replan(self.plan_for(system))
 
     def _handler(self, src: str) -> Callable[[str, bytes], None]:
         sinks = self.plan.feeds.get(src, [])

@@ -334,6 +334,16 @@ class EStop(Message):
     active: bool
 
 
+@message("rewire")
+class Rewire(Message):
+    """The system running on the bus changed (a layer was attached or taken down): re-route to it.
+
+    ``system`` is a wiring file path (or name) that every process can load on its own host.
+    """
+
+    system: str
+
+
 @message("status")
 class Status(Message):
     """A process's heartbeat: who and where it is, its state and its counters."""

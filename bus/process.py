@@ -21,7 +21,7 @@ from ..errors import MessageError
 from . import keys
 from .clock import BusClock
 from .config import BusSettings
-from .messages import Header, Message, Signal, Status, decode, encode
+from .messages import Header, Message, Rewire, Signal, Status, decode, encode
 from .session import Bus, Publisher, RateLimitedLog
 
 log = logging.getLogger("subsume")
@@ -56,8 +56,10 @@ class BusProcess:
         self._next_beat = 0.0
         self._seq: dict[str, int] = {}
         self._pubs: dict[str, Publisher] = {}
+        self._pending_system: str | None = None
         self.bus.subscribe(keys.clock(robot), self._on_clock)
         self.bus.subscribe(keys.control(robot, name), self._on_control)
+        self.bus.subscribe(keys.system(robot), self._on_system)
 
     # -- lifecycle -------------------------------------------------------------------------------
 
@@ -99,6 +101,34 @@ class BusProcess:
 
     def control(self, cmd: str, msg: Message) -> None:
         """Handle reset/inhibit; subclasses override."""
+
+    def _on_system(self, _key: str, payload: bytes) -> None:
+        try:
+            _, msg = decode(payload)
+        except MessageError as err:
+            self.drop("system", err)
+            return
+        if not isinstance(msg, Rewire):
+            self.drop("system", f"{msg.kind} message on the system key")
+            return
+        self._pending_system = msg.system  # declared and undeclared by the loop, not on Zenoh's thread
+        self.wake.set()
+
+    def service(self) -> None:
+        """Work the loop owes the bus: a pending re-route, then the heartbeat."""
+        system, self._pending_system = self._pending_system, None
+        if system is not None:
+            try:
+                self.rewire(system)
+                self.counters["rewires"] = self.counters.get("rewires", 0) + 1
+                log.info("%s: re-routed to system %s", self.name, system)
+            except Exception as err:  # a bad system file must not take a running robot down
+                self.counters["errors"] = self.counters.get("errors", 0) + 1
+                log.error("%s: cannot re-route to %s: %s (keeping the current wiring)", self.name, system, err)
+        self.beat()
+
+    def rewire(self, system: str) -> None:
+        """Re-route to ``system``; subclasses that hold routes override."""
 
     # -- counters, heartbeat ---------------------------------------------------------------------
 
@@ -146,4 +176,4 @@ class BusProcess:
             if self.stop.is_set():
                 break
             timeout = step()
-            self.beat()
+            self.service()

@@ -14,7 +14,8 @@ import logging
 import math
 import threading
 import time
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping, Sequence
+from typing import Any
 
 from ..errors import MessageError
 from ..nodes.module import Module, Ports, Slot
@@ -26,6 +27,9 @@ from .process import STALE_AFTER, BusProcess
 
 log = logging.getLogger("subsume.runner")
 
+#: Given a system (file or name), this module's routes (port -> key) and reset-wire keys in it.
+RoutesFor = Callable[[str], tuple[dict[str, str], list[str]]]
+
 
 class ModuleRunner(BusProcess):
     def __init__(
@@ -35,11 +39,13 @@ class ModuleRunner(BusProcess):
         name: str,
         module: Module,
         routes: Mapping[str, str],
-        reset_keys: list[str] = (),  # type: ignore[assignment]
+        reset_keys: Sequence[str] = (),
         clock_mode: str = "auto",
         node: str = "",
+        routes_for: RoutesFor | None = None,
     ) -> None:
         super().__init__(settings, robot, name, clock_mode)
+        self.routes_for = routes_for
         self.module = module
         self.node = node or type(module).__name__.lower()
         self.ports = Ports(type(module).inputs)
@@ -53,12 +59,26 @@ class ModuleRunner(BusProcess):
         self._epoch = -1
         self.counters.update({"overwritten": 0, "inhibited": 0, "steps": 0, "resets": 0, "errors": 0})
         self._out_keys = {p: keys.out(robot, name, p) for p in type(module).outputs}
-        for port, key in routes.items():
-            if port not in type(module).inputs:
+        self._subs: dict[tuple[str, str], Any] = {}  # (port or "reset", key) -> subscriber
+        self._route(routes, reset_keys)
+
+    def _route(self, routes: Mapping[str, str], reset_keys: Sequence[str]) -> None:
+        """Subscribe to exactly these keys: keep the unchanged, drop the gone, add the new."""
+        for port in routes:
+            if port not in type(self.module).inputs:
                 raise MessageError(f"route for undeclared port {port!r}")
-            self.bus.subscribe(key, self._make_handler(port))
-        for key in reset_keys:
-            self.bus.subscribe(key, self._on_reset_wire)
+        want = {(p, k) for p, k in routes.items()} | {("reset", k) for k in reset_keys}
+        for gone in set(self._subs) - want:
+            self.bus.unsubscribe(self._subs.pop(gone))
+        for port, key in sorted(want - set(self._subs)):
+            handler = self._on_reset_wire if port == "reset" else self._make_handler(port)
+            self._subs[(port, key)] = self.bus.subscribe(key, handler)
+
+    def rewire(self, system: str) -> None:
+        if self.routes_for is None:
+            return
+        routes, resets = self.routes_for(system)
+        self._route(routes, resets)
 
     def _make_handler(self, port: str):  # type: ignore[no-untyped-def]
         kind = type(self.module).inputs[port]

@@ -127,6 +127,13 @@ class Bus:
         self._keep.append(sub)
         return sub
 
+    def unsubscribe(self, sub: Any) -> None:
+        """Undeclare a subscriber returned by :meth:`subscribe`."""
+        with contextlib.suppress(zenoh.ZError):
+            sub.undeclare()
+        with contextlib.suppress(ValueError):
+            self._keep.remove(sub)
+
     def token(self, key: str) -> Any:
         try:
             tok = self._session.liveliness().declare_token(key)

@@ -22,8 +22,9 @@ import math
 import os
 import threading
 import time
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 from pathlib import Path
+from typing import Any
 
 from ..bus import keys
 from ..bus.config import BusSettings
@@ -53,6 +54,7 @@ class Adapter(BusProcess):
         duration: float | None = None,
         track: str | None = None,
         meta: dict[str, object] | None = None,
+        routes_for: Callable[[str], Mapping[str, str]] | None = None,
     ) -> None:
         super().__init__(settings, robot, "robot", clock_mode="wall" if base.simulated else "auto")
         self.base = base
@@ -68,15 +70,25 @@ class Adapter(BusProcess):
         self.sim_t = 0.0
         self.counters.update({"watchdog_stops": 0, "estops": 0, "overruns": 0})
         self._dog_fired = True
-        for port in ("turn", "forward"):
-            key = routes.get(port)
-            if key:
-                self.bus.subscribe(key, self._motor_handler(port))
+        self.routes_for = routes_for
+        self._subs: dict[tuple[str, str], Any] = {}
+        self._route(routes)
         self.bus.subscribe(keys.estop(robot), self._on_estop)
         self._out = {p: keys.out(robot, "robot", p) for p in ("sonar", "odometry", "encoders", "bump", "motors")}
         self._truth_key = keys.sim(robot, "pose")
         self._clock_key = keys.clock(robot)
         self.wall_started = time.monotonic()
+
+    def _route(self, routes: Mapping[str, str]) -> None:
+        want = {(p, k) for p, k in routes.items() if p in ("turn", "forward")}
+        for gone in set(self._subs) - want:
+            self.bus.unsubscribe(self._subs.pop(gone))
+        for port, key in sorted(want - set(self._subs)):
+            self._subs[(port, key)] = self.bus.subscribe(key, self._motor_handler(port))
+
+    def rewire(self, system: str) -> None:
+        if self.routes_for is not None:
+            self._route(self.routes_for(system))
 
     def now(self) -> float:
         return self.sim_t if self.base.simulated else self.clock.now()
@@ -199,7 +211,7 @@ class Adapter(BusProcess):
             if self.sim_t >= next_track:
                 next_track += 10.0
                 self.write_track()
-            self.beat()
+            self.service()
             deadline += wall_per_frame
             delay = deadline - time.monotonic()
             if delay > 0:
@@ -215,7 +227,7 @@ class Adapter(BusProcess):
             r = self.base.poll(period)
             if r is not None:
                 self._publish(r)
-            self.beat()
+            self.service()
             self.stop.wait(period)
 
     def write_track(self) -> None:

@@ -83,8 +83,17 @@ def run_node(c: Common, module: str, params: list[str] | None = None) -> int:
         sysm.reset_keys(module),
         clock_mode=c.check_clock(),
         node=spec.node,
+        routes_for=lambda system: _routes(system, c.robot, module),
     )
     return runner.run()
+
+
+def _routes(system: str, robot: str, module: str) -> tuple[dict[str, str], list[str]]:
+    """A module's routes in another system (a layer attached or taken down); none if it left it."""
+    s = wiring.load(system, robot)
+    if module not in s.modules:
+        return {}, []
+    return s.routes(module), s.reset_keys(module)
 
 
 def run_mediator(c: Common, host: str = "robot") -> int:
@@ -94,7 +103,15 @@ def run_mediator(c: Common, host: str = "robot") -> int:
     setup_logging()
     sysm = wiring.load(c.system, c.robot)
     clock = c.check_clock()
-    return Mediator(c.settings(), c.robot, sysm.mediation_plan(host), host, clock).run()
+    med = Mediator(
+        c.settings(),
+        c.robot,
+        sysm.mediation_plan(host),
+        host,
+        clock,
+        plan_for=lambda system: wiring.load(system, c.robot).mediation_plan(host),
+    )
+    return med.run()
 
 
 @dataclass
@@ -142,6 +159,7 @@ def run_adapter(c: Common, a: AdapterOptions) -> int:
         duration=a.duration,
         track=a.track,
         meta={"system": sysm.name, "seed": a.seed},
+        routes_for=lambda system: wiring.load(system, c.robot).routes(wiring.ROBOT),
     )
     return ad.run()
 

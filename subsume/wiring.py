@@ -215,6 +215,35 @@ def load(name: str, robot: str = "robot") -> System:
     return builder.finish(path.stem)
 
 
+def below_file(name: str) -> str:
+    """The wiring file of the system under a layer: the one layer file it extends."""
+    try:
+        path = find(name)
+    except FileNotFoundError:
+        raise ConfigError(f"no layer {name!r}; known: {', '.join(available())}", entry=name) from None
+    try:
+        data = tomllib.loads(path.read_text())
+    except (tomllib.TOMLDecodeError, OSError) as err:
+        raise ConfigError(f"cannot read: {err}", file=str(path)) from None
+    ext = data.get("extends", [])
+    ext = [ext] if isinstance(ext, str) else ext
+    if len(ext) != 1 or not isinstance(ext[0], str):
+        raise ConfigError(
+            "a layer taken down or attached live must extend exactly one layer", file=str(path), entry="extends"
+        )
+    try:
+        return str(find(ext[0], path.parent).resolve())
+    except FileNotFoundError:
+        raise ConfigError(f"cannot find the layer {ext[0]!r} it extends", file=str(path), entry="extends") from None
+
+
+def layer_modules(name: str) -> list[str]:
+    """The modules a layer file itself defines (not those of the layers below)."""
+    path = find(name)
+    data = tomllib.loads(path.read_text())
+    return list(data.get("modules", {}))
+
+
 def extend(system: System, layer_file: str) -> System:
     """The system with one more layer on top (for attaching a layer to a running robot)."""
     builder = _Builder(system.robot)

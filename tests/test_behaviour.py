@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import json
 import math
+import signal
 import subprocess
 import sys
 from pathlib import Path
@@ -212,3 +213,57 @@ def test_killing_layers_of_a_running_robot_degrades_gracefully(procs: Procs, tmp
     assert rep["collisions"] == 0
     assert "avoid" not in rep["modules_alive_at_end"] and "wander" not in rep["modules_alive_at_end"]
     assert "turn" in rep["modules_alive_at_end"]
+
+
+def test_a_layer_attached_to_a_running_robot_and_taken_down_again(procs: Procs, tmp_path: Path) -> None:
+    """The paper's incremental construction, live: level 0 runs; the wander layer is added without
+    restarting anything below; taken down, the wires it suppressed revert to level 0."""
+    env = {**procs.env, "SUBSUME_ZENOH_CONNECT": ""}
+    base = subprocess.Popen(
+        [sys.executable, "-m", "subsume", "up", "level0", "--world", "office", "--port", str(procs.port)],
+        env=env,
+        cwd=ROOT,
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.DEVNULL,
+        start_new_session=True,
+    )
+    procs.procs.append(base)
+    wait_listening(procs.port, 30.0)
+    from subsume.bus.config import BusSettings
+    from subsume.bus.session import Bus
+
+    bus = Bus.open(BusSettings(mode="client", connect=[procs.endpoint]))
+    try:
+        assert wait_alive(bus, "robot", 60)
+        pids_before = {n: p.status.pid for n, p in _ps(bus).items() if p.status}  # type: ignore[union-attr]
+        layer = subprocess.Popen(
+            [sys.executable, "-m", "subsume", "up", "wander", "--attach", "--port", str(procs.port)],
+            env=env,
+            cwd=ROOT,
+            stdout=subprocess.DEVNULL,
+            stderr=subprocess.DEVNULL,
+            start_new_session=True,
+        )
+        procs.procs.append(layer)
+        assert wait_alive(bus, "avoid", 60) and wait_alive(bus, "wander", 60)
+        heads = Inbox()
+        bus.subscribe(keys.mediated("robot", "turn", "heading"), heads)
+        assert heads.wait(lambda items: any(h.src == "avoid" for _, h, _ in items), 30)  # type: ignore[attr-defined]
+        after = {n: p.status.pid for n, p in _ps(bus).items() if p.status}  # type: ignore[union-attr]
+        for name in ("turn", "runaway", "feelforce", "mediator@robot", "robot"):
+            assert after[name] == pids_before[name], f"{name} was restarted"
+        r = procs.run("down", "wander", "--port", str(procs.port), env={"SUBSUME_ZENOH_CONNECT": ""})
+        assert r.returncode == 0, r.stderr
+        assert "avoid" in r.stdout and "wander" in r.stdout
+        assert layer.wait(20) in (0, 1)  # its children were stopped under it
+        r = procs.run("wires", env={"SUBSUME_ZENOH_CONNECT": procs.endpoint})
+        assert "turn.heading" not in r.stdout  # nothing left to mediate: TURN listens to RUNAWAY again
+    finally:
+        bus.close()
+    procs.stop(base, signal.SIGINT, timeout=20)
+
+
+def _ps(bus: object) -> dict:
+    from subsume.cli.inspect import snapshot
+
+    return snapshot(bus, "robot", 0.5)[0]

@@ -18,6 +18,7 @@ app = typer.Typer(
 )
 
 app.command(rich_help_panel="Run")(up.up)
+app.command(rich_help_panel="Run")(up.down)
 app.command(rich_help_panel="Processes")(processes.node)
 app.command(rich_help_panel="Processes")(processes.mediator)
 app.command(rich_help_panel="Processes")(processes.adapter)

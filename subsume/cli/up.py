@@ -77,6 +77,7 @@ class Options:
     clock: str = "auto"
     noise: bool = True
     log_dir: str | None = None
+    attach: bool = False
 
 
 class Stack:
@@ -89,12 +90,16 @@ class Stack:
         self.settings = bus_settings
         hosts = opts.hosts or self.system.hosts()
         self.modules = [m for m, spec in self.system.modules.items() if m != wiring.ROBOT and spec.host in hosts]
-        self.mediator_hosts = [h for h in hosts if self.system.mediated_inputs(h)]
+        # a mediator on every host that runs modules, even with nothing to mediate yet: a layer attached
+        # later may suppress a wire into one of them
+        self.mediator_hosts = [h for h in hosts if any(s.host == h for s in self.system.modules.values())]
         self.run_adapter = self.system.modules[wiring.ROBOT].host in hosts
         start_router = opts.router
         if start_router is None:
-            start_router = not (bus_settings.config_file or bus_settings.connect)
+            start_router = not (bus_settings.config_file or bus_settings.connect or opts.attach)
         self.start_router = start_router
+        if opts.attach and not (bus_settings.config_file or bus_settings.connect):
+            self.settings.connect = [f"tcp/127.0.0.1:{opts.port}"]  # the bus of the `subsume up` below
         if start_router:
             if not _port_free(opts.port):
                 raise ConfigError(
@@ -126,13 +131,24 @@ class Stack:
         )
         self.bus = Bus.open(client)
         first = [f"mediator@{h}" for h in self.mediator_hosts]
-        for h in self.mediator_hosts:
-            L.spawn(f"mediator@{h}", ["mediator", *self.common(), "--host", h])
-        for m in self.modules:
+        modules = self.modules
+        if self.opts.attach:
+            # a layer on a running robot: start only what is not running yet, after telling every
+            # process (mediator and sinks) to re-route to the system with the new layer
+            from .inspect import snapshot
+
+            alive = {n for n, p in snapshot(self.bus, self.opts.robot, 0.3)[0].items() if p.alive}
+            first = [m for m in first if m not in alive]
+            modules = [m for m in modules if m not in alive]
+            self.modules = modules
+            announce_system(self.bus, self.opts.robot, self.file)
+        for m in first:
+            L.spawn(m, ["mediator", *self.common(), "--host", m.split("@", 1)[1]])
+        for m in modules:
             L.spawn(m, ["node", m, *self.common()])
-        want = first + self.modules
+        want = first + modules
         self._await(want, 30.0)
-        if self.run_adapter:
+        if self.run_adapter and not self.opts.attach:
             args = [
                 "adapter",
                 *self.common(),
@@ -179,6 +195,13 @@ class Stack:
             self.bus.close()
             self.bus = None
         return codes
+
+
+def announce_system(bus: object, robot: str, system_file: str) -> None:
+    """Tell every process on the bus to re-route to ``system_file``."""
+    from ..bus.messages import Header, Rewire, encode
+
+    bus.put(keys.system(robot), encode(Rewire(system_file), Header("cli", 0, time.time())))  # type: ignore[attr-defined]
 
 
 def _progress(bus: object, robot: str, duration: float, stop: threading.Event) -> None:
@@ -283,16 +306,25 @@ def up(
     router: RouterOpt = None,
     port: Port = busconfig.DEFAULT_PORT,
     logs: Logs = None,
+    attach: Annotated[
+        bool, typer.Option("--attach", help="Add this layer to a robot already running: start only its modules.")
+    ] = False,
     robot: Robot = "robot",
     zenoh_config: ZenohConfig = None,
     mode: Mode = None,
     connect: Connect = None,
     listen: Listen = None,
 ) -> None:
-    """Start a control system — router, mediator, every module, the adapter — until Ctrl-C."""
+    """Start a control system — router, mediator, every module, the adapter — until Ctrl-C.
+
+    With --attach, SYSTEM is a layer file to add to the robot running below it, live: its modules
+    start, the wires it suppresses are re-routed through the mediator, and on Ctrl-C it is taken
+    down again and control reverts to the layers below.
+    """
     from .inspect import render_ps, render_wires, snapshot
 
-    opts = Options(system, robot, host or [], router, port, backend, world, seed, speed, log_dir=logs)
+    opts = Options(system, robot, host or [], router, port, backend, world, seed, speed, log_dir=logs, attach=attach)
+    below = wiring.below_file(system) if attach else None
     stack = Stack(opts, settings(zenoh_config, mode, connect, listen))
     stop = threading.Event()
     for s in (signal.SIGINT, signal.SIGTERM):
@@ -309,11 +341,66 @@ def up(
                     if rc not in (0, -signal.SIGTERM):
                         failed.append(name)
                     typer.echo(f"{name} exited ({rc}); the layers above it degrade, the rest runs on", err=True)
+            if len(reported) == len(stack.launcher.children):
+                typer.echo("every process it started has exited", err=True)
+                break
             if sys.stderr.isatty() and stack.bus is not None:
                 procs, ws = snapshot(stack.bus, robot, 0.3)
                 sys.stderr.write("\x1b[2J\x1b[H" + render_ps(procs) + "\n\n" + render_wires(ws) + "\n")
     finally:
-        stack.stop()
+        if below is not None and stack.bus is not None:
+            bus = stack.bus
+            stack.bus = None  # keep the session until the layer's modules are gone
+            stack.stop()
+            announce_system(bus, robot, below)  # the layers below get their wires back
+            bus.close()
+        else:
+            stack.stop()
     if failed:
         typer.echo(f"failed: {', '.join(failed)}", err=True)
         raise typer.Exit(1)
+
+
+@errors
+def down(
+    layer: Annotated[str, typer.Argument(help="The layer (name or file) to take off the running robot.")],
+    port: Port = busconfig.DEFAULT_PORT,
+    robot: Robot = "robot",
+    zenoh_config: ZenohConfig = None,
+    mode: Mode = None,
+    connect: Connect = None,
+    listen: Listen = None,
+) -> None:
+    """Take a layer off a running robot: stop its modules, then give the layers below their wires back."""
+    from ..bus.messages import Header, Signal, encode
+    from ..bus.session import Bus
+
+    below = wiring.below_file(layer)
+    mods = wiring.layer_modules(layer)
+    s = settings(zenoh_config, mode, connect, listen)
+    if not (s.config_file or s.connect):
+        s.connect = [f"tcp/127.0.0.1:{port}"]
+    if s.mode is None and not s.config_file:
+        s.mode = "client"
+    bus = Bus.open(s)
+    try:
+        gone = threading.Event()
+        left = set(mods)
+
+        def on(key: str, alive: bool) -> None:
+            if not alive:
+                left.discard(keys.last_chunk(key))
+                if not left:
+                    gone.set()
+
+        bus.watch_alive(keys.alive(robot), on, history=False)
+        alive = {keys.last_chunk(k) for k in bus.alive(keys.alive(robot))}
+        left &= alive
+        for m in sorted(left):
+            bus.put(keys.control(robot, m, "kill"), encode(Signal(0.0), Header("cli", 0, time.time())))
+        if left and not gone.wait(10.0):
+            typer.echo(f"still alive after 10 s: {', '.join(sorted(left))}", err=True)
+        announce_system(bus, robot, below)
+        typer.echo(f"took down {layer}: stopped {', '.join(sorted(set(mods) & alive)) or 'nothing running'}")
+    finally:
+        bus.close()
