@@ -114,6 +114,46 @@ def startup(mode: str, tmp: Path) -> tuple[float, list[float]]:
         return up, [rss_mb(p.pid) for p in ps]
 
 
+def failure_detection(mode: str, tmp: Path, trials: int = 5) -> tuple[list[float], list[float]]:
+    """Seconds from SIGKILL to the liveliness token's withdrawal, and from SIGSTOP to the last
+    heartbeat being older than the stale threshold (what `subsume ps` shows as STALE)."""
+    import os
+    import signal
+
+    from subsume.bus.process import STALE_AFTER
+
+    killed, frozen = [], []
+    with bus_with_router(mode) as (kids, bus, _ep):
+        system = chain_system(1, tmp)
+        for _ in range(trials):
+            for how in ("kill", "stop"):
+                p = kids.procs_("node", "r1", "--system", str(system), "--clock", "wall")
+                wait_tokens(bus, keys.alive("robot", "r1"), 1)
+                gone = threading.Event()
+                beats: list[float] = []
+                sub_a = bus.watch_alive(
+                    keys.alive("robot", "r1"), lambda _k, a, gone=gone: None if a else gone.set(), history=False
+                )  # type: ignore[attr-defined]
+                sub_s = bus.subscribe(
+                    keys.status("robot", "r1"), lambda _k, _p, beats=beats: beats.append(time.monotonic())
+                )  # type: ignore[attr-defined]
+                time.sleep(0.5)  # a few heartbeats first
+                t0 = time.monotonic()
+                os.kill(p.pid, signal.SIGKILL if how == "kill" else signal.SIGSTOP)
+                if how == "kill":
+                    gone.wait(5)
+                    killed.append(time.monotonic() - t0)
+                else:
+                    time.sleep(STALE_AFTER + 0.5)  # watch the silence for longer than the threshold
+                    last = max(b for b in beats if b <= t0 + 0.3)
+                    frozen.append(last + STALE_AFTER - t0)
+                    os.kill(p.pid, signal.SIGKILL)
+                sub_a.undeclare()
+                sub_s.undeclare()
+                p.wait()
+    return killed, frozen
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--mode", default="both", choices=["peer", "client", "both"])
@@ -133,6 +173,9 @@ def main() -> None:
                 if rate == args.rate:
                     series[f"subsume {mode}"] = s
                     series[f"raw {mode}"] = r
+        killed, frozen = failure_detection(modes[0], tmp)
+        print(line("SIGKILLed module gone from liveliness", killed))
+        print(line("SIGSTOPped module shown stale (no heartbeat)", frozen))
         up, rss = startup(modes[0], tmp)
         print(f"16 module processes alive (liveliness seen) after {up:.2f} s")
         print(f"idle module RSS: median {sorted(rss)[len(rss) // 2]:.1f} MB, max {max(rss):.1f} MB")

@@ -187,6 +187,10 @@ class Adapter(BusProcess):
         self.publish(self._out["bump"], "bump", Bump(r.bump), now)
         cv, cw = self.base.last_command
         self.publish(self._out["motors"], "motors", Velocity(cv, cw), now)
+        if self.base.simulated:  # ground truth, for viewers and scoring only: no module subscribes to it
+            sim = self.base.sim  # type: ignore[attr-defined]
+            x, y, th = sim.pose
+            self.publish(self._truth_key, "truth", Odometry(x, y, th, sim.collisions, cv, cw), now)
 
     def _encode_clock(self, t: float) -> bytes:
         from ..bus.messages import encode

@@ -101,3 +101,36 @@ def test_estop_and_zero_on_shutdown(router: Procs, bus: Bus) -> None:
     # the last word of an adapter that is shut down is zero velocity
     assert motors.wait(lambda items: items[-1][2].v == 0.0, 3.0)  # type: ignore[attr-defined]
     assert ad.returncode == 0
+
+
+def test_sim_view_serves_the_world_and_the_live_pose(router: Procs, bus: Bus) -> None:
+    import json
+    import threading
+    import urllib.request
+
+    from conftest import free_port
+
+    from subsume.sim import world
+    from subsume.view import Viewer
+
+    adapter(router)
+    assert wait_alive(bus, "robot")
+    viewer = Viewer(bus, "robot", world.load("jump"))
+    port = free_port()
+    server = viewer.serve(port)
+    th = threading.Thread(target=server.serve_forever, daemon=True)
+    th.start()
+    try:
+        page = urllib.request.urlopen(f"http://127.0.0.1:{port}/", timeout=5).read().decode()
+        assert "<svg" in page and page.count("<line") == 5  # the hall's four walls, and the heading marker
+        state: dict = {}
+        for _ in range(50):
+            state = json.loads(urllib.request.urlopen(f"http://127.0.0.1:{port}/state", timeout=5).read())
+            if state["pose"] and len(state["trail"]) > 3:
+                break
+            threading.Event().wait(0.1)  # polling the page as a browser does
+        assert state["pose"] is not None and abs(state["pose"][0] - 1.0) < 0.01  # the jump world's start
+        assert state["collisions"] == 0
+    finally:
+        server.shutdown()
+        server.server_close()

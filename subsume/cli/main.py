@@ -92,3 +92,39 @@ def sim_run(
         typer.echo(f"report: {report}")
     if plot:
         typer.echo(f"plot:   {plot}")
+
+
+@sim_app.command("view")
+@errors
+def sim_view(
+    world: Annotated[str, typer.Option("--world", "-w", help="The world the simulator runs.")] = "suite",
+    port: Annotated[int, typer.Option("--port", help="HTTP port on 127.0.0.1.")] = 8765,
+    robot: Robot = "robot",
+    zenoh_config: ZenohConfig = None,
+    mode: Mode = None,
+    connect: Connect = None,
+    listen: Listen = None,
+) -> None:
+    """Watch a running simulation live in a browser (http://127.0.0.1:PORT/) until Ctrl-C."""
+    from ..bus.session import Bus
+    from ..sim import world as worlds
+    from ..view import Viewer
+
+    w = worlds.load(world)
+    s = settings(zenoh_config, mode, connect, listen)
+    if s.mode is None and not s.config_file:
+        s.mode = "client"
+    bus = Bus.open(s)
+    try:
+        server = Viewer(bus, robot, w).serve(port)
+    except OSError as err:
+        bus.close()
+        raise typer.BadParameter(f"cannot serve on 127.0.0.1:{port}: {err.strerror}", param_hint="--port") from None
+    typer.echo(f"watching {robot} in {w.name}: open http://127.0.0.1:{port}/ (Ctrl-C to stop)")
+    try:
+        server.serve_forever()
+    except KeyboardInterrupt:
+        pass
+    finally:
+        server.server_close()
+        bus.close()
