@@ -10,23 +10,30 @@ from html import escape
 
 from .wiring import ROBOT, System
 
-BOX_W, BOX_H, COL, ROW, PAD = 118, 40, 170, 110, 40
+BOX_W, BOX_H, COL, PAD = 118, 40, 190, 40
+
+
+# status and feedback lines (busy, odometry, encoders) run against the flow: they do not set columns
+_FEEDBACK = ("busy", "odometry", "encoders")
 
 
 def _depths(system: System) -> dict[str, int]:
+    """Column of each module: the longest path to it from the robot's sensors along forward wires."""
     edges: dict[str, set[str]] = {m: set() for m in system.modules}
     for sink, inp in system.inputs.items():
         dst = sink.split(".")[0]
+        if dst == ROBOT or inp.kind.kind in _FEEDBACK:
+            continue
         for src in inp.sources():
             s = src.split(".")[0]
-            if s != dst and dst != ROBOT:
+            if s != dst:
                 edges[s].add(dst)
-    depth = {m: 0 for m in system.modules}
-    for _ in range(len(system.modules)):
+    depth = dict.fromkeys(system.modules, 0)
+    for _ in range(len(system.modules)):  # Bellman-Ford style; a cycle stops growing at the bound
         changed = False
         for a, outs in edges.items():
             for b in outs:
-                if depth[b] < depth[a] + 1 and depth[a] + 1 < len(system.modules):
+                if depth[b] < depth[a] + 1 <= len(system.modules):
                     depth[b] = depth[a] + 1
                     changed = True
         if not changed:
@@ -37,22 +44,24 @@ def _depths(system: System) -> dict[str, int]:
 def layout(system: System) -> dict[str, tuple[float, float]]:
     depth = _depths(system)
     rows = {layer: i for i, layer in enumerate(system.layers)}
-    nrows = len(system.layers)
-    maxd = max((d for m, d in depth.items() if m != ROBOT), default=0)
-    pos: dict[str, tuple[float, float]] = {}
-    used: dict[tuple[int, int], int] = {}
+    cells: dict[tuple[int, int], list[str]] = {}
     for name, spec in system.modules.items():
-        if name == ROBOT:
-            continue
-        r = rows.get(spec.layer, 0)
-        d = max(1, depth[name])
-        k = used.get((r, d), 0)
-        used[(r, d)] = k + 1
-        x = PAD + d * COL
-        y = PAD + (nrows - 1 - r) * ROW * 1.0 + k * (BOX_H + 14)
-        pos[name] = (x, y)
-    # the robot, split in two: sensors on the left, motors on the right
-    y0 = PAD + (nrows - 1) * ROW
+        if name != ROBOT:
+            cells.setdefault((rows.get(spec.layer, 0), max(1, depth[name])), []).append(name)
+    stack = {r: max((len(v) for (rr, _), v in cells.items() if rr == r), default=1) for r in rows.values()}
+    heights = {r: stack[r] * (BOX_H + 14) + 40 for r in stack}
+    tops: dict[int, float] = {}
+    y = PAD
+    for r in sorted(rows.values(), reverse=True):  # the highest layer on top, level 0 at the bottom
+        tops[r] = y
+        y += heights[r]
+    pos: dict[str, tuple[float, float]] = {}
+    for (r, d), names in cells.items():
+        for k, name in enumerate(sorted(names)):
+            pos[name] = (PAD + d * COL, tops[r] + k * (BOX_H + 14))
+    maxd = max((d for (_, d) in cells), default=1)
+    y0 = tops.get(0, PAD)
+    # the robot, drawn twice as in the paper's figures: sensors on the left, motors on the right
     pos[ROBOT + ":in"] = (PAD, y0)
     pos[ROBOT + ":out"] = (PAD + (maxd + 1) * COL, y0)
     return pos
@@ -133,8 +142,9 @@ def svg(system: System) -> str:
         fill = "#f2f2f2" if box.startswith(ROBOT) else "white"
         out.append(f'<rect x="{x}" y="{y}" width="{BOX_W}" height="{BOX_H}" rx="3" fill="{fill}" stroke="black"/>')
         out.append(f'<text x="{x + BOX_W / 2}" y="{y + BOX_H / 2 + 4}" text-anchor="middle">{escape(label)}</text>')
-    for i, layer in enumerate(system.layers):
-        y = PAD + (len(system.layers) - 1 - i) * ROW - 8
-        out.append(f'<text x="4" y="{y:.0f}" font-size="10" fill="#888">{escape(layer)}</text>')
+    for layer in system.layers:
+        ys = [pos[m][1] for m, spec in system.modules.items() if spec.layer == layer and m in pos]
+        if ys:
+            out.append(f'<text x="4" y="{min(ys) - 6:.0f}" font-size="10" fill="#888">{escape(layer)}</text>')
     out.append("</svg>")
     return "\n".join(out)

@@ -48,6 +48,7 @@ def sim_run(
     report: Annotated[str | None, typer.Option("--report", help="Write the JSON report here.")] = "report.json",
     plot: Annotated[str | None, typer.Option("--plot", help="Write the Figure-9-style plot here (PNG).")] = "run.png",
     noise: Annotated[bool, typer.Option("--noise/--no-noise", help="Seeded sonar and odometry noise.")] = True,
+    track: Annotated[str | None, typer.Option("--track", help="Keep the ground-truth track (JSON) here.")] = None,
     port: Annotated[int, typer.Option("--port", help="Port of the embedded router; 0 picks a free one.")] = 0,
     logs: Annotated[str | None, typer.Option("--logs", help="Write each process's log to DIR/<name>.log.")] = None,
     robot: Robot = "robot",
@@ -72,6 +73,7 @@ def sim_run(
         seed,
         speed,
         duration,
+        track=track,
         noise=noise,
         log_dir=logs,
     )

@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import json
 import os
+import shutil
 import signal
 import socket
 import sys
@@ -272,6 +273,8 @@ def run_sim(
     if not track_path.is_file():
         raise BusError("the simulation left no track (the adapter failed; rerun with --logs DIR)")
     track = json.loads(track_path.read_text())
+    if tmpdir is not None:
+        shutil.rmtree(tmpdir, ignore_errors=True)
     rep = score.score(w, track)
     rep["system"] = stack.system.name
     rep["seed"] = opts.seed
