@@ -16,15 +16,18 @@ import threading
 import time
 from collections.abc import Callable
 from types import FrameType
+from typing import TypeVar
 
 from ..errors import MessageError
 from . import keys
 from .clock import BusClock
 from .config import BusSettings
+from .mediation import SeqFilter
 from .messages import Header, Message, Rewire, Signal, Status, decode, encode
 from .session import Bus, Publisher, RateLimitedLog
 
 log = logging.getLogger("subsume")
+M = TypeVar("M", bound=Message)
 
 #: Wall seconds between heartbeats; a process silent for STALE_AFTER is shown stale.
 HEARTBEAT = 0.2
@@ -135,6 +138,21 @@ class BusProcess:
     def drop(self, where: str, err: Exception | str) -> None:
         self.counters["drops"] += 1
         self.ratelog.warning(f"drop:{where}", "%s: dropped a message on %s: %s", self.name, where, err)
+
+    def receive(self, where: str, payload: bytes, kind: type[M], seq: SeqFilter) -> tuple[Header, M] | None:
+        """Decode a payload for an input that takes ``kind``; a bad, wrong or replayed one is a drop."""
+        try:
+            header, msg = decode(payload)
+        except MessageError as err:
+            self.drop(where, err)
+            return None
+        if not isinstance(msg, kind):
+            self.drop(where, f"{msg.kind} message on a {kind.kind} input")
+            return None
+        if not seq.accept(header):
+            self.drop(where, f"duplicate or out-of-order seq {header.seq} from {header.src}")
+            return None
+        return header, msg
 
     def state(self) -> str:
         return "running"

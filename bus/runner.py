@@ -85,17 +85,10 @@ class ModuleRunner(BusProcess):
         seq = SeqFilter()
 
         def handler(_key: str, payload: bytes) -> None:
-            try:
-                header, msg = decode(payload)
-            except MessageError as err:
-                self.drop(port, err)
+            got = self.receive(port, payload, kind, seq)
+            if got is None:
                 return
-            if not isinstance(msg, kind):
-                self.drop(port, f"{msg.kind} message on a {kind.kind} port")
-                return
-            if not seq.accept(header):
-                self.drop(port, f"duplicate or out-of-order seq {header.seq} from {header.src}")
-                return
+            header, msg = got
             with self._lock:
                 if port in self._pending:
                     self.counters["overwritten"] += 1

@@ -97,17 +97,10 @@ class Adapter(BusProcess):
         seq = SeqFilter()
 
         def handler(_key: str, payload: bytes) -> None:
-            try:
-                header, msg = decode(payload)
-            except MessageError as err:
-                self.drop(port, err)
+            got = self.receive(port, payload, Velocity, seq)
+            if got is None:
                 return
-            if not isinstance(msg, Velocity):
-                self.drop(port, f"{msg.kind} message on a motor input")
-                return
-            if not seq.accept(header):
-                self.drop(port, "duplicate or out-of-order motor command")
-                return
+            msg = got[1]
             self.counters["in"] += 1
             with self._lock:
                 self._cmd[port] = (msg.v, msg.w, self.now())

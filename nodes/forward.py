@@ -25,6 +25,7 @@ class Forward(Module):
         super().reset()
         self.s0 = 0.0
         self.goal = 0.0
+        self.unheard = False  # a distance came before the first odometry: act on it when that comes
 
     def halted(self, ports: Ports, now: float) -> bool:
         h = ports.fresh("halt", Halt, now, self.p.halt_hold)
@@ -32,12 +33,15 @@ class Forward(Module):
 
     def step(self, ports: Ports, now: float) -> Outputs:
         odo = ports.get("odometry", Odometry)
+        fresh_cmd = ports.new("distance") or self.unheard
         if odo is None:
+            self.unheard = fresh_cmd
             return {}
+        self.unheard = False
         was = self.state
         out: Outputs = {}
         cmd = ports.get("distance", Distance)
-        if ports.new("distance") and cmd is not None:
+        if fresh_cmd and cmd is not None:
             if cmd.d <= 0 or self.halted(ports, now):
                 self.state = NIL
                 out["busy"] = Busy(False)  # refused or stopped: TURN must know

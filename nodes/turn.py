@@ -34,16 +34,20 @@ class Turn(Module):
         self.distance = 0.0
         self.handed_at = -math.inf
         self.turn_since = -math.inf
+        self.unheard = False  # a heading came before the first odometry: act on it when that comes
 
     def step(self, ports: Ports, now: float) -> Outputs:
         odo = ports.get("odometry", Odometry)
+        fresh_heading = ports.new("heading") or self.unheard
         if odo is None:
+            self.unheard = fresh_heading
             return {}
+        self.unheard = False
         out: Outputs = {}
         was = self.state
         head = ports.get("heading", Heading)
         committed = self.state == "turning" and now - self.turn_since < self.p.commit
-        if ports.new("heading") and head is not None and not committed:
+        if fresh_heading and head is not None and not committed:
             # a stream of headings must not make the robot dither: a turn, once begun, is kept a while
             self.target = odo.theta + head.angle
             self.distance = head.distance

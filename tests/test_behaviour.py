@@ -267,3 +267,39 @@ def _ps(bus: object) -> dict:
     from subsume.cli.inspect import snapshot
 
     return snapshot(bus, "robot", 0.5)[0]
+
+
+def test_the_same_system_behaves_alike_at_two_simulation_speeds(procs: Procs, tmp_path: Path) -> None:
+    """Every timer runs on the bus clock (sim time): at speed 2 and at speed 8 the robot takes the same
+    path, up to what latency allows (the seed fixes the noise and WANDER's headings)."""
+    tracks, reps = [], []
+    for speed in ("2", "8"):
+        d = tmp_path / speed
+        d.mkdir()
+        reps.append(
+            sim_run(
+                procs,
+                d,
+                "--system",
+                "wander",
+                "--world",
+                "office",
+                "--duration",
+                "20",
+                "--speed",
+                speed,
+                "--track",
+                str(d / "track.json"),
+            )
+        )
+        tracks.append(json.loads((d / "track.json").read_text()))
+    assert reps[0]["collisions"] == reps[1]["collisions"] == 0
+    assert reps[0]["path_length_m"] > 1.0
+    assert reps[1]["wall_time_s"] < reps[0]["wall_time_s"] / 2
+
+    def at(tr: dict, t: float) -> tuple[float, float]:
+        i = min(range(len(tr["t"])), key=lambda k: abs(tr["t"][k] - t))
+        return tr["x"][i], tr["y"][i]
+
+    for t in (5.0, 10.0, 15.0, 19.5):
+        assert math.dist(at(tracks[0], t), at(tracks[1], t)) < 0.3, t

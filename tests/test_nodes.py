@@ -180,3 +180,13 @@ def test_wrap_angle() -> None:
     for a in (-7.0, -math.pi, 0.0, 3.0, math.pi, 10.0):
         w = wrap_angle(a)
         assert -math.pi < w <= math.pi and math.isclose(math.cos(w), math.cos(a), abs_tol=1e-9)
+
+
+def test_a_command_before_the_first_odometry_is_not_lost() -> None:
+    s = Script(load_node("turn")())
+    assert s.step(0, heading=Heading(1.0, 1.0)) == {}  # nothing to turn against yet
+    out = s.step(0.05, odometry=odo())
+    assert s.m.state == "turning" and out["turn"].w > 0  # type: ignore[attr-defined]
+    f = Script(load_node("forward")())
+    assert f.step(0, distance=Distance(1.0)) == {}
+    assert f.step(0.05, odometry=odo())["busy"] == Busy(True)

@@ -289,6 +289,13 @@ def _signal_local(robot: str, module: str, sig: signal.Signals) -> int:
     return pids[0]
 
 
+def request_stop(bus: object, robot: str, module: str) -> None:
+    """Ask a module to stop, wherever it runs: a control message its own loop honours."""
+    from ..bus.messages import Header, Signal, encode
+
+    bus.put(keys.control(robot, module, "kill"), encode(Signal(0.0), Header("cli", 0, time.time())))  # type: ignore[attr-defined]
+
+
 @errors
 def kill(
     module: Annotated[str, typer.Argument(help="The module (process) to stop.")],
@@ -303,14 +310,13 @@ def kill(
     listen: Listen = None,
 ) -> None:
     """Stop a module wherever it runs (a control message it honours), or signal it with --signal."""
-    from ..bus.messages import Header, Signal, encode
 
     if sig is not None and sig.upper().removeprefix("SIG") not in SIGNALS:
         raise ConfigError(f"--signal {sig!r}: expected one of {', '.join(SIGNALS)}", entry="--signal")
     bus = _client(zenoh_config, mode, connect, listen)
     try:
         if sig is None:
-            bus.put(keys.control(robot, module, "kill"), encode(Signal(0.0), Header("cli", 0, time.time())))
+            request_stop(bus, robot, module)
             typer.echo(f"asked {module} to stop")
         else:
             s = SIGNALS[sig.upper().removeprefix("SIG")]

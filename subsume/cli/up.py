@@ -375,8 +375,8 @@ def down(
     listen: Listen = None,
 ) -> None:
     """Take a layer off a running robot: stop its modules, then give the layers below their wires back."""
-    from ..bus.messages import Header, Signal, encode
     from ..bus.session import Bus
+    from .inspect import request_stop
 
     below = wiring.below_file(layer)
     mods = wiring.layer_modules(layer)
@@ -400,7 +400,7 @@ def down(
         alive = {keys.last_chunk(k) for k in bus.alive(keys.alive(robot))}
         left &= alive
         for m in sorted(left):
-            bus.put(keys.control(robot, m, "kill"), encode(Signal(0.0), Header("cli", 0, time.time())))
+            request_stop(bus, robot, m)
         if left and not gone.wait(10.0):
             typer.echo(f"still alive after 10 s: {', '.join(sorted(left))}", err=True)
         announce_system(bus, robot, below)
