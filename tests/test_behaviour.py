@@ -123,6 +123,19 @@ def test_degradation_kill_and_revive_layers_mid_run() -> None:
     assert report(L)["collisions"] == 0
 
 
+def test_wall_following_settles_at_a_distance_set_by_walls_strength() -> None:
+    """The normal components cancel at one distance: it settles, and a stronger WALL holds it closer."""
+    sys.path.insert(0, str(ROOT))
+    from benchmarks.wall_study import settle
+
+    near_mean, near_std = settle(strength=2.0, angle=120.0)
+    far_mean, far_std = settle(strength=0.6, angle=120.0)
+    assert near_std < 0.05 and far_std < 0.05
+    assert 0.3 < near_mean < far_mean < 2.0
+    # |F| ~ 1/d^2 balances strength * |cos(angle)|: d scales as 1/sqrt(strength)
+    assert near_mean / far_mean == pytest.approx(math.sqrt(0.6 / 2.0), rel=0.15)
+
+
 # -- the real thing: every module its own process ---------------------------------------------------
 
 
