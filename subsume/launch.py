@@ -83,6 +83,14 @@ class Launcher:
             self.children[name] = child
         return child
 
+    def respawn(self, name: str) -> Child:
+        """Start a child again with the same command line (supervised restart)."""
+        old = self.children[name]
+        args = old.argv[3:]  # drop: python -m subsume.procs
+        child = self.spawn(name, args)
+        child.restarts = old.restarts + 1
+        return child
+
     def exited(self) -> list[tuple[str, int]]:
         """Children that have exited since they were started: (name, return code)."""
         with self._lock:
@@ -143,3 +151,58 @@ def wait_alive(
     with contextlib.suppress(Exception):
         sub.undeclare()
     return set(seen) & want
+
+
+class Supervisor:
+    """Restart policies for the children of a launcher: ``never`` (a killed module stays dead, so its
+    layer's loss is visible), ``on-failure`` (any exit but a clean one, 0 or SIGTERM), ``always``; with
+    exponential backoff and a limit on restarts."""
+
+    def __init__(
+        self,
+        launcher: Launcher,
+        policies: dict[str, str],
+        *,
+        limit: int = 5,
+        backoff: float = 0.5,
+        max_backoff: float = 8.0,
+        log: Callable[[str], None] = lambda _m: None,
+    ) -> None:
+        self.launcher = launcher
+        self.policies = policies
+        self.limit = limit
+        self.backoff = backoff
+        self.max_backoff = max_backoff
+        self.log = log
+        self._due: dict[str, float] = {}
+        self.failed: set[str] = set()
+        self.done: set[str] = set()  # exited for good
+
+    def wants_restart(self, name: str, rc: int) -> bool:
+        policy = self.policies.get(name, "never")
+        clean = rc in (0, -signal.SIGTERM)
+        return policy == "always" or (policy == "on-failure" and not clean)
+
+    def poll(self) -> None:
+        now = time.monotonic()
+        for name, rc in self.launcher.exited():
+            if name in self.done or name in self._due:
+                continue
+            if rc not in (0, -signal.SIGTERM):
+                self.failed.add(name)
+            child = self.launcher.children[name]
+            if self.wants_restart(name, rc) and child.restarts < self.limit:
+                delay = 0.0 if child.restarts == 0 else min(self.max_backoff, self.backoff * 2 ** (child.restarts - 1))
+                self._due[name] = now + delay
+                self.log(f"{name} exited ({rc}); restarting in {delay:.1f} s ({child.restarts + 1}/{self.limit})")
+            else:
+                self.done.add(name)
+                why = "restart limit reached" if self.wants_restart(name, rc) else "the layers above it degrade"
+                self.log(f"{name} exited ({rc}); {why}, the rest runs on")
+        for name, at in list(self._due.items()):
+            if now >= at:
+                del self._due[name]
+                self.launcher.respawn(name)
+
+    def all_done(self) -> bool:
+        return bool(self.launcher.children) and len(self.done) == len(self.launcher.children)

@@ -11,6 +11,7 @@ wires; it never edits them. A system is its top layer file with everything below
     node = "wander"
     params = { period = 10.0 }
     host = "robot"                   # where it runs (default "robot"); one mediator per host
+    restart = "never"                # supervision by `subsume up`: never, on-failure, always
 
     [[wire]]                         # a source port feeding one or more sink ports
     from = "wander.attract"
@@ -52,6 +53,7 @@ from .nodes.module import Module
 SYSTEMS_DIR = Path(__file__).resolve().parent / "nodes" / "systems"
 ENV_PATH = "SUBSUME_SYSTEMS_PATH"
 DEFAULT_HOST = "robot"
+RESTART_POLICIES = ("never", "on-failure", "always")
 ROBOT = "robot"
 
 
@@ -64,6 +66,7 @@ class ModuleSpec:
     host: str
     layer: str
     file: str
+    restart: str = "never"
 
 
 @dataclass(frozen=True)
@@ -372,7 +375,14 @@ class _Builder:
                 keys.check_name(host, "host name")
             except ConfigError as err:
                 raise ConfigError(str(err), file=f, entry=f"{entry}.host") from None
-            self.modules[name] = ModuleSpec(name, node, cls, dict(params), host, layer, f)
+            restart = spec.get("restart", "never")
+            if restart not in RESTART_POLICIES:
+                raise ConfigError(
+                    f"restart {restart!r}: expected one of {', '.join(RESTART_POLICIES)}",
+                    file=f,
+                    entry=f"{entry}.restart",
+                )
+            self.modules[name] = ModuleSpec(name, node, cls, dict(params), host, layer, f, restart)
 
     def _port(self, ref: Any, direction: str, f: str, entry: str) -> tuple[str, type[Message]]:
         if not isinstance(ref, str) or ref.count(".") != 1:

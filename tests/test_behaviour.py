@@ -12,6 +12,8 @@ import math
 import signal
 import subprocess
 import sys
+import threading
+import time
 from pathlib import Path
 
 import pytest
@@ -316,3 +318,63 @@ def test_the_same_system_behaves_alike_at_two_simulation_speeds(procs: Procs, tm
 
     for t in (5.0, 10.0, 15.0, 19.5):
         assert math.dist(at(tracks[0], t), at(tracks[1], t)) < 0.3, t
+
+
+def test_supervised_restarts_follow_the_policy(procs: Procs) -> None:
+    """--restart on-failure brings a SIGKILLed module back; the mediator always comes back; a module
+    asked to stop cleanly (`subsume kill`) stays stopped."""
+    up = subprocess.Popen(
+        [
+            sys.executable,
+            "-m",
+            "subsume",
+            "up",
+            "level0",
+            "--world",
+            "office",
+            "--port",
+            str(procs.port),
+            "--restart",
+            "on-failure",
+        ],
+        env={**procs.env, "SUBSUME_ZENOH_CONNECT": ""},
+        cwd=ROOT,
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.DEVNULL,
+        start_new_session=True,
+    )
+    procs.procs.append(up)
+    wait_listening(procs.port, 30.0)
+    from subsume.bus.config import BusSettings
+    from subsume.bus.session import Bus
+
+    bus = Bus.open(BusSettings(mode="client", connect=[procs.endpoint]))
+    try:
+        assert wait_alive(bus, "robot", 60)
+        for name in ("collide", "mediator@robot"):
+            pid = _ps(bus)[name].status.pid
+            back = threading.Event()
+            bus.watch_alive(
+                keys.alive("robot", name), lambda _k, alive, ev=back: ev.set() if alive else None, history=False
+            )
+            r = procs.run("kill", name, "--signal", "KILL")
+            assert r.returncode == 0, r.stderr
+            assert back.wait(10), f"{name} was not restarted"
+            assert wait_for_pid_change(bus, name, pid)
+        gone = threading.Event()
+        bus.watch_alive(keys.alive("robot", "runaway"), lambda _k, alive: None if alive else gone.set(), history=False)
+        assert procs.run("kill", "runaway").returncode == 0  # a clean stop: not a failure
+        assert gone.wait(10)
+        assert "runaway" not in {n for n, p in _ps(bus).items() if p.alive}
+    finally:
+        bus.close()
+    procs.stop(up, signal.SIGINT, timeout=20)
+
+
+def wait_for_pid_change(bus: object, name: str, old: int, timeout: float = 5.0) -> bool:
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        p = _ps(bus).get(name)
+        if p is not None and p.status is not None and p.status.pid != old:
+            return True
+    return False

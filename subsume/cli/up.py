@@ -18,6 +18,7 @@ import sys
 import tempfile
 import threading
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Annotated, Any
@@ -29,7 +30,7 @@ from ..bus import config as busconfig
 from ..bus import keys
 from ..bus.config import BusSettings
 from ..errors import BusError, ConfigError
-from ..launch import Launcher, wait_alive
+from ..launch import Launcher, Supervisor, wait_alive
 from .common import Connect, Listen, Mode, Robot, ZenohConfig, errors, settings
 
 
@@ -174,6 +175,13 @@ class Stack:
             n = len(want) + int(self.run_adapter)
             typer.echo(f"{self.system.name}: {n} processes alive in {time.monotonic() - t0:.2f} s", err=True)
 
+    def supervisor(self, override: str | None, log: Callable[[str], None]) -> Supervisor:
+        """Modules restart per their system file (or ``override``); infrastructure on failure."""
+        policies = {m: override or self.system.modules[m].restart for m in self.modules}
+        policies.update({n: "on-failure" for n in self.launcher.children if n.startswith("mediator@")})
+        policies.update({"robot": "on-failure", "router": "on-failure"})
+        return Supervisor(self.launcher, policies, log=log)
+
     def _await(self, names: list[str], timeout: float) -> None:
         seen = wait_alive(self.bus, self.opts.robot, names, timeout, stop=lambda: bool(self.launcher.exited()))
         missing = [n for n in names if n not in seen]
@@ -312,6 +320,12 @@ def up(
     attach: Annotated[
         bool, typer.Option("--attach", help="Add this layer to a robot already running: start only its modules.")
     ] = False,
+    restart: Annotated[
+        str | None,
+        typer.Option(
+            "--restart", help="Restart policy for every module: never, on-failure, always (default: the system file's)."
+        ),
+    ] = None,
     robot: Robot = "robot",
     zenoh_config: ZenohConfig = None,
     mode: Mode = None,
@@ -326,25 +340,22 @@ def up(
     """
     from .inspect import render_ps, render_wires, snapshot
 
+    if restart is not None and restart not in wiring.RESTART_POLICIES:
+        raise typer.BadParameter(f"expected one of {', '.join(wiring.RESTART_POLICIES)}", param_hint="--restart")
     opts = Options(system, robot, host or [], router, port, backend, world, seed, speed, log_dir=logs, attach=attach)
     below = wiring.below_file(system) if attach else None
     stack = Stack(opts, settings(zenoh_config, mode, connect, listen))
     stop = threading.Event()
     for s in (signal.SIGINT, signal.SIGTERM):
         signal.signal(s, lambda *_: stop.set())
-    failed: list[str] = []
+    sup = None
     try:
         stack.start()
         typer.echo("Ctrl-C stops everything; `subsume ps`, `subsume kill MODULE` from another terminal.", err=True)
-        reported: set[str] = set()
-        while not stop.wait(1.0):
-            for name, rc in stack.launcher.exited():
-                if name not in reported:
-                    reported.add(name)
-                    if rc not in (0, -signal.SIGTERM):
-                        failed.append(name)
-                    typer.echo(f"{name} exited ({rc}); the layers above it degrade, the rest runs on", err=True)
-            if len(reported) == len(stack.launcher.children):
+        sup = stack.supervisor(restart, lambda m: typer.echo(m, err=True))
+        while not stop.wait(0.1):
+            sup.poll()
+            if sup.all_done():
                 typer.echo("every process it started has exited", err=True)
                 break
             if sys.stderr.isatty() and stack.bus is not None:
@@ -359,6 +370,7 @@ def up(
             bus.close()
         else:
             stack.stop()
+    failed = sorted(sup.failed) if sup is not None else []
     if failed:
         typer.echo(f"failed: {', '.join(failed)}", err=True)
         raise typer.Exit(1)
