@@ -51,5 +51,5 @@ def save(path: str, panels: Sequence[tuple[World, dict[str, Any], str]], suptitl
     if suptitle:
         fig.suptitle(suptitle)
     fig.tight_layout()
-    fig.savefig(path, dpi=110)
+    fig.savefig(path, dpi=110, bbox_inches="tight")
     plt.close(fig)
