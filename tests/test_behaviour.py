@@ -230,24 +230,29 @@ def test_killing_layers_of_a_running_robot_degrades_gracefully(procs: Procs, tmp
     assert "turn" in rep["modules_alive_at_end"]
 
 
-def test_a_layer_attached_to_a_running_robot_and_taken_down_again(procs: Procs, tmp_path: Path) -> None:
-    """The paper's incremental construction, live: level 0 runs; the wander layer is added without
-    restarting anything below; taken down, the wires it suppressed revert to level 0."""
-    env = {**procs.env, "SUBSUME_ZENOH_CONNECT": ""}
-    base = subprocess.Popen(
-        [sys.executable, "-m", "subsume", "up", "level0", "--world", "office", "--port", str(procs.port)],
-        env=env,
+def start_launcher(procs: Procs, *args: str) -> tuple[subprocess.Popen[bytes], object]:
+    """Start ``subsume ARGS`` (which brings its own router on procs.port) and join its bus."""
+    from subsume.bus.config import BusSettings
+    from subsume.bus.session import Bus
+
+    p = subprocess.Popen(
+        [sys.executable, "-m", "subsume", *args, "--port", str(procs.port)],
+        env={**procs.env, "SUBSUME_ZENOH_CONNECT": ""},
         cwd=ROOT,
         stdout=subprocess.DEVNULL,
         stderr=subprocess.DEVNULL,
         start_new_session=True,
     )
-    procs.procs.append(base)
+    procs.procs.append(p)
     wait_listening(procs.port, 30.0)
-    from subsume.bus.config import BusSettings
-    from subsume.bus.session import Bus
+    return p, Bus.open(BusSettings(mode="client", connect=[procs.endpoint]))
 
-    bus = Bus.open(BusSettings(mode="client", connect=[procs.endpoint]))
+
+def test_a_layer_attached_to_a_running_robot_and_taken_down_again(procs: Procs, tmp_path: Path) -> None:
+    """The paper's incremental construction, live: level 0 runs; the wander layer is added without
+    restarting anything below; taken down, the wires it suppressed revert to level 0."""
+    env = {**procs.env, "SUBSUME_ZENOH_CONNECT": ""}
+    base, bus = start_launcher(procs, "up", "level0", "--world", "office")
     try:
         assert wait_alive(bus, "robot", 60)
         pids_before = {n: p.status.pid for n, p in _ps(bus).items() if p.status}  # type: ignore[union-attr]
@@ -323,32 +328,7 @@ def test_the_same_system_behaves_alike_at_two_simulation_speeds(procs: Procs, tm
 def test_supervised_restarts_follow_the_policy(procs: Procs) -> None:
     """--restart on-failure brings a SIGKILLed module back; the mediator always comes back; a module
     asked to stop cleanly (`subsume kill`) stays stopped."""
-    up = subprocess.Popen(
-        [
-            sys.executable,
-            "-m",
-            "subsume",
-            "up",
-            "level0",
-            "--world",
-            "office",
-            "--port",
-            str(procs.port),
-            "--restart",
-            "on-failure",
-        ],
-        env={**procs.env, "SUBSUME_ZENOH_CONNECT": ""},
-        cwd=ROOT,
-        stdout=subprocess.DEVNULL,
-        stderr=subprocess.DEVNULL,
-        start_new_session=True,
-    )
-    procs.procs.append(up)
-    wait_listening(procs.port, 30.0)
-    from subsume.bus.config import BusSettings
-    from subsume.bus.session import Bus
-
-    bus = Bus.open(BusSettings(mode="client", connect=[procs.endpoint]))
+    up, bus = start_launcher(procs, "up", "level0", "--world", "office", "--restart", "on-failure")
     try:
         assert wait_alive(bus, "robot", 60)
         for name in ("collide", "mediator@robot"):
