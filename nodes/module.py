@@ -78,9 +78,6 @@ class Ports:
         msg = self.get(port, kind)
         return msg if msg is not None and now - self._slots[port].at <= within else None
 
-    def clear(self) -> None:
-        self._slots.clear()
-
 
 Outputs = dict[str, Message]
 

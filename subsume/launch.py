@@ -96,12 +96,6 @@ class Launcher:
         with self._lock:
             return [(n, c.proc.returncode) for n, c in self.children.items() if c.proc.poll() is not None]
 
-    def stop(self, name: str, timeout: float = 3.0) -> int | None:
-        child = self.children.get(name)
-        if child is None:
-            return None
-        return _terminate([child], timeout)[0]
-
     def stop_many(self, names: Sequence[str], timeout: float = 3.0) -> dict[str, int | None]:
         """SIGTERM these children together; SIGKILL any still alive after ``timeout``."""
         with self._lock:

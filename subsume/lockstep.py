@@ -8,7 +8,6 @@ the processes do, minus latency. The real thing is ``subsume sim run``.
 
 from __future__ import annotations
 
-import math
 from collections import defaultdict
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -155,7 +154,3 @@ class Lockstep:
             self._run_modules()
             if on_frame is not None:
                 on_frame(self)
-
-
-def heading_error(a: float, b: float) -> float:
-    return abs(math.remainder(a - b, 2 * math.pi))

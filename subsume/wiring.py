@@ -173,9 +173,6 @@ class System:
     def hosts(self) -> list[str]:
         return sorted({m.host for m in self.modules.values()})
 
-    def layer_of(self, module: str) -> str:
-        return self.modules[module].layer
-
 
 def search_path() -> list[Path]:
     extra = [Path(p) for p in os.environ.get(ENV_PATH, "").split(os.pathsep) if p]
@@ -247,21 +244,6 @@ def layer_modules(name: str) -> list[str]:
     return list(data.get("modules", {}))
 
 
-def extend(system: System, layer_file: str) -> System:
-    """The system with one more layer on top (for attaching a layer to a running robot)."""
-    builder = _Builder(system.robot)
-    for f in system.files:
-        builder.add_file(Path(f), [], include_extends=False)
-    path = Path(layer_file)
-    if not path.is_file():
-        try:
-            path = find(layer_file)
-        except FileNotFoundError:
-            raise ConfigError("layer file not found", file=layer_file) from None
-    builder.add_file(path, [], include_extends=False)
-    return builder.finish(system.name + "+" + path.stem)
-
-
 class _Builder:
     def __init__(self, robot: str) -> None:
         self.robot = keys.check_name(robot, "robot name")
@@ -278,7 +260,7 @@ class _Builder:
         cls = load_node(ROBOT)
         self.modules[ROBOT] = ModuleSpec(ROBOT, ROBOT, cls, {}, DEFAULT_HOST, "hardware", "(built in)")
 
-    def add_file(self, path: Path, stack: list[Path], include_extends: bool = True) -> None:
+    def add_file(self, path: Path, stack: list[Path]) -> None:
         path = path.resolve()
         if str(path) in self.files:
             return  # a layer included twice (diamond) is the same layer
@@ -296,21 +278,20 @@ class _Builder:
         for k in data:
             if k not in known:
                 raise ConfigError(f"unknown key {k!r}; expected one of {sorted(known)}", file=f, entry=k)
-        if include_extends:
-            ext = data.get("extends", [])
-            for e in [ext] if isinstance(ext, str) else ext:
-                if not isinstance(e, str):
-                    raise ConfigError("extends must be a name or a list of names", file=f, entry="extends")
-                try:
-                    below = find(e, path.parent)
-                except FileNotFoundError:
-                    raise ConfigError(
-                        f"cannot find the layer {e!r} it extends (looked beside the file and in "
-                        f"{', '.join(str(d) for d in search_path())})",
-                        file=f,
-                        entry="extends",
-                    ) from None
-                self.add_file(below, [*stack, path])
+        ext = data.get("extends", [])
+        for e in [ext] if isinstance(ext, str) else ext:
+            if not isinstance(e, str):
+                raise ConfigError("extends must be a name or a list of names", file=f, entry="extends")
+            try:
+                below = find(e, path.parent)
+            except FileNotFoundError:
+                raise ConfigError(
+                    f"cannot find the layer {e!r} it extends (looked beside the file and in "
+                    f"{', '.join(str(d) for d in search_path())})",
+                    file=f,
+                    entry="extends",
+                ) from None
+            self.add_file(below, [*stack, path])
         layer = data.get("layer", path.stem)
         if not isinstance(layer, str):
             raise ConfigError("layer must be a string", file=f, entry="layer")

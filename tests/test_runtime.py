@@ -11,7 +11,7 @@ import msgpack
 from conftest import Inbox, Procs
 
 from subsume.bus import keys
-from subsume.bus.messages import Force, Header, Heading, Signal, Status, encode
+from subsume.bus.messages import Force, Header, Heading, Signal, encode
 from subsume.bus.session import Bus
 
 
@@ -30,18 +30,6 @@ def wait_alive(bus: Bus, name: str, timeout: float = 15.0) -> bool:
     sub = bus.watch_alive(keys.alive("robot"), on)
     try:
         return ev.wait(timeout)
-    finally:
-        sub.undeclare()
-
-
-def last_status(bus: Bus, name: str, timeout: float = 3.0) -> Status:
-    box = Inbox()
-    sub = bus.subscribe(keys.status("robot", name), box)
-    try:
-        assert box.wait(lambda items: len(items) >= 1, timeout), f"no heartbeat from {name}"
-        st = box.msgs()[-1]
-        assert isinstance(st, Status)
-        return st
     finally:
         sub.undeclare()
 
