@@ -358,3 +358,44 @@ def wait_for_pid_change(bus: object, name: str, old: int, timeout: float = 5.0) 
         if p is not None and p.status is not None and p.status.pid != old:
             return True
     return False
+
+
+def test_chaos_kills_and_freezes_on_a_seeded_schedule_and_the_supervisor_restores(procs: Procs) -> None:
+    up, bus = start_launcher(procs, "up", "level0", "--world", "office", "--restart", "always")
+    try:
+        assert wait_alive(bus, "robot", 60)
+        r = procs.run(
+            "chaos",
+            "--seed",
+            "4",
+            "--interval",
+            "0.5",
+            "--duration",
+            "4",
+            "--pause",
+            "0.5",
+            "--pause-for",
+            "0.8",
+            env={"SUBSUME_ZENOH_CONNECT": procs.endpoint},
+        )
+        assert r.returncode == 0, r.stderr
+        actions = [ln.split()[2] for ln in r.stdout.splitlines() if ln.strip()]
+        assert actions.count("kill") + actions.count("pause") >= 5, r.stdout
+        assert actions.count("pause") == actions.count("resume"), "every frozen module is thawed"
+        # supervised with --restart always: level 0 is whole again, nothing left frozen
+        for m in ("feelforce", "runaway", "collide", "turn", "forward"):
+            assert wait_alive(bus, m, 15), m
+        assert wait_for_status_all(bus, ["feelforce", "runaway", "collide", "turn", "forward"])
+    finally:
+        bus.close()  # type: ignore[attr-defined]
+    procs.stop(up, signal.SIGINT, timeout=20)
+
+
+def wait_for_status_all(bus: object, names: list[str], timeout: float = 10.0) -> bool:
+    """Every one of ``names`` is beating (alive and not stale)."""
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        ps = _ps(bus)
+        if all(n in ps and ps[n].alive and not ps[n].stale for n in names):
+            return True
+    return False

@@ -6,7 +6,7 @@ from typing import Annotated
 
 import typer
 
-from . import inspect, processes, systems, up
+from . import chaos, inspect, processes, systems, up
 from .common import Connect, Listen, Mode, Robot, ZenohConfig, errors, settings
 
 app = typer.Typer(
@@ -29,6 +29,7 @@ app.command(rich_help_panel="Inspect")(inspect.echo)
 app.command(rich_help_panel="Faults")(inspect.kill)
 app.command(rich_help_panel="Faults")(inspect.pause)
 app.command(rich_help_panel="Faults")(inspect.resume)
+app.command(rich_help_panel="Faults")(chaos.chaos)
 app.command(rich_help_panel="Systems")(systems.check)
 app.command(rich_help_panel="Systems")(systems.graph)
 app.command(rich_help_panel="Systems")(systems.systems)
