@@ -138,6 +138,18 @@ def test_wall_following_settles_at_a_distance_set_by_walls_strength() -> None:
     assert near_mean / far_mean == pytest.approx(math.sqrt(0.6 / 2.0), rel=0.15)
 
 
+def test_the_wall_hugging_robot_goes_through_doors_into_most_rooms() -> None:
+    """Over 20 sim-minutes in the suite: at least 3 of its 4 rooms in at least 4 of 5 seeds, no collision."""
+    good = 0
+    for seed in range(5):
+        _, rep = run("doors", "suite", 1200.0, seed)
+        assert rep["collisions"] == 0, seed
+        rooms = set(rep["rooms_visited"]) - {"corridor"}
+        good += len(rooms) >= 3
+        assert rep["door_passages"] >= 2, seed
+    assert good >= 4
+
+
 # -- the real thing: every module its own process ---------------------------------------------------
 
 
