@@ -150,6 +150,28 @@ def test_the_wall_hugging_robot_goes_through_doors_into_most_rooms() -> None:
     assert good >= 4
 
 
+def test_wall_robot_degrades_kill_doors_then_wall() -> None:
+    """Kill level 2 (DOOR, SEEK, ...): plain wall following resumes. Kill WALL: level 0 keeps it safe."""
+    s = wiring.load("doors")
+    L = Lockstep(s, sim_base(world.load("suite"), seed=1))
+    heard: list[tuple[float, str]] = []
+    L.taps.append(lambda t, src, m: heard.append((t, src)))
+    L.run(200.0)
+    assert any(src == "seek.attract" for _, src in heard)
+    for m in ("door", "integrate", "seek", "giveup"):
+        L.kill(m)
+    L.run(400.0)
+    late = [src for t, src in heard if 201 < t < 400]
+    assert "wall.attract" in late and "avoid.heading" in late and "seek.attract" not in late
+    x0 = L.base.sim.track.x[-1]
+    L.kill("wall")
+    L.run(600.0)
+    last = [src for t, src in heard if t > 401]
+    assert "avoid.heading" not in last  # nothing attracts AVOID any more: only level 0 acts
+    assert report(L)["collisions"] == 0
+    assert abs(L.base.sim.track.x[-1] - x0) < 2.0  # level 0 alone does not wander off
+
+
 # -- the real thing: every module its own process ---------------------------------------------------
 
 
