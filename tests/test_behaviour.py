@@ -433,3 +433,53 @@ def wait_for_status_all(bus: object, names: list[str], timeout: float = 10.0) ->
         if all(n in ps and ps[n].alive and not ps[n].stale for n in names):
             return True
     return False
+
+
+def test_fuzzing_every_key_of_a_running_robot_kills_nothing_and_never_drives_unsafely(procs: Procs) -> None:
+    """Random bytes, wrong kinds, NaN/inf, oversize payloads and forged sources on every key of a
+    running wander robot: no process dies, the motors stay within limits, and the drops are counted."""
+    import random
+
+    import msgpack
+
+    from subsume.bus.messages import KINDS, Header, Velocity, encode
+
+    up, bus = start_launcher(procs, "up", "wander", "--world", "office")
+    try:
+        assert wait_alive(bus, "robot", 60)
+        before = {n: p.status.pid for n, p in _ps(bus).items() if p.status}  # type: ignore[union-attr]
+        motors = Inbox()
+        bus.subscribe(keys.out("robot", "robot", "motors"), motors)  # type: ignore[attr-defined]
+        s = wiring.load("wander")
+        targets = sorted({key for m in s.modules for key in s.routes(m).values()})
+        targets += [keys.clock("robot"), keys.system("robot"), keys.estop("robot")]
+        targets += [keys.control("robot", m, c) for m in ("turn", "wander") for c in ("reset", "inhibit")]
+        rng = random.Random(7)
+        nasty = [
+            b"",
+            b"\xc1",
+            bytes(rng.getrandbits(8) for _ in range(64)),
+            b"\x00" * 70_000,
+            msgpack.packb(["velocity", "forward", 2**40, 0.0, 9, float("nan"), 0.0]),
+            msgpack.packb(["velocity", "forward", 2**40 + 1, 0.0, 9, 1e9, -1e9]),
+            msgpack.packb(["heading", "avoid", 2**40, 0.0, 9, float("inf"), 1.0]),
+            msgpack.packb(["clock", "robot", 2**40, 0.0, 9, -5.0, 0.0]),
+            msgpack.packb(["rewire", "cli", 0, 0.0, 9, "/nonexistent/system.toml"]),
+            encode(Velocity(50.0, -50.0), Header("forward", 2**40 + 2, 0.0, 9)),  # forged and far too fast
+        ]
+        for cls in KINDS.values():  # every kind, on every key: most of them the wrong kind there
+            nasty.append(msgpack.packb([cls.kind, "forged", 2**41, 0.0, 9, *([0] * len(cls._fields))]))
+        for _ in range(3):
+            for key in targets:
+                for payload in nasty:
+                    bus.put(key, payload)  # type: ignore[attr-defined]
+        assert wait_for_status_all(bus, [n for n in before if n != "router"])
+        after = {n: p.status.pid for n, p in _ps(bus).items() if p.status}  # type: ignore[union-attr]
+        assert after == before, "a process died or restarted"
+        ps = _ps(bus)
+        assert sum(p.status.counters.get("drops", 0) for p in ps.values() if p.status) > 100  # type: ignore[union-attr]
+        for _, _, m in motors.items:
+            assert abs(m.v) <= 0.4 + 1e-9 and abs(m.w) <= 2.0 + 1e-9  # type: ignore[attr-defined]
+    finally:
+        bus.close()  # type: ignore[attr-defined]
+    procs.stop(up, signal.SIGINT, timeout=20)
