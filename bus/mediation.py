@@ -18,7 +18,7 @@ from dataclasses import dataclass, field
 
 from .messages import Header
 
-PASSED, SUPPRESSED, INHIBITED = "passed", "suppressed", "inhibited"
+PASSED, SUPPRESSED, INHIBITED, WRONG_KIND = "passed", "suppressed", "inhibited", "wrong-kind"
 
 
 @dataclass
@@ -121,3 +121,18 @@ class Plan:
     feeds: dict[str, list[str]] = field(default_factory=dict)  # source port -> sinks it feeds
     inhibits: dict[str, list[tuple[str, float]]] = field(default_factory=dict)  # inhibitor port -> [(target, T)]
     kinds: dict[str, str] = field(default_factory=dict)  # sink -> expected message kind
+
+    def dispatch(self, src: str, kind: str, now: float) -> list[tuple[str, str]]:
+        """A valid message of ``kind`` from output ``src`` at ``now``: apply the inhibitions it carries,
+        then decide its fate on every mediated input it feeds. Returns [(sink, fate)]."""
+        for target, T in self.inhibits.get(src, []):
+            for sink in self.feeds.get(target, []):
+                self.inputs[sink].inhibit(target, T, now)
+        fates = []
+        for sink in self.feeds.get(src, []):
+            if kind != self.kinds[sink]:
+                self.inputs[sink].dropped += 1
+                fates.append((sink, WRONG_KIND))
+            else:
+                fates.append((sink, self.inputs[sink].offer(src, now)))
+        return fates

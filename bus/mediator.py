@@ -20,7 +20,7 @@ from collections.abc import Callable
 from ..errors import MessageError
 from . import keys
 from .config import BusSettings
-from .mediation import PASSED, Plan, SeqFilter
+from .mediation import PASSED, WRONG_KIND, Plan, SeqFilter
 from .messages import Wires, decode, encode
 from .process import BusProcess
 from .session import Publisher
@@ -79,7 +79,6 @@ class Mediator(BusProcess):
 
     def _handler(self, src: str) -> Callable[[str, bytes], None]:
         sinks = self.plan.feeds.get(src, [])
-        targets = self.plan.inhibits.get(src, [])
         seq = self._filters[src]
 
         def handler(_key: str, payload: bytes) -> None:
@@ -98,15 +97,10 @@ class Mediator(BusProcess):
                     self._epoch = self.clock.epoch
                     for mi in self.plan.inputs.values():
                         mi.forget()
-                for target, T in targets:
-                    for sink in self.plan.feeds.get(target, []):
-                        self.plan.inputs[sink].inhibit(target, T, now)
-                for sink in sinks:
-                    if msg.kind != self.plan.kinds[sink]:
-                        self.plan.inputs[sink].dropped += 1
+                for sink, fate in self.plan.dispatch(src, msg.kind, now):
+                    if fate == WRONG_KIND:
                         self.drop(sink, f"{msg.kind} message from {src}, wire carries {self.plan.kinds[sink]}")
                         continue
-                    fate = self.plan.inputs[sink].offer(src, now)
                     self.counters[fate] += 1
                     if fate == PASSED:
                         self._pubs_by_sink[sink].put(payload)

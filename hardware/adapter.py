@@ -29,7 +29,7 @@ from typing import Any
 from ..bus import keys
 from ..bus.config import BusSettings
 from ..bus.mediation import SeqFilter
-from ..bus.messages import Bump, Clock, Encoders, EStop, Odometry, Sonar, Velocity, decode
+from ..bus.messages import Bump, Clock, Encoders, EStop, Odometry, Sonar, Velocity, decode, encode
 from ..bus.process import BusProcess
 from ..errors import MessageError
 from .base import MotorBase
@@ -186,8 +186,6 @@ class Adapter(BusProcess):
             self.publish(self._truth_key, "truth", Odometry(x, y, th, sim.collisions, cv, cw), now)
 
     def _encode_clock(self, t: float) -> bytes:
-        from ..bus.messages import encode
-
         return encode(Clock(t, self.speed), self._header("clock", t))
 
     def _run_sim(self) -> None:

@@ -79,12 +79,9 @@ class Lockstep:
             tap(self.t, src, msg)
         hdr = Header(src.split(".")[0], self.seq, self.t)
         self.seq += 1
-        for target, T in self.plan.inhibits.get(src, []):
-            for sink in self.plan.feeds.get(target, []):
-                self.plan.inputs[sink].inhibit(target, T, self.t)
         targets = list(self.direct.get(src, []))
-        for sink in self.plan.feeds.get(src, []):
-            if self.plan.inputs[sink].offer(src, self.t) == PASSED:
+        for sink, fate in self.plan.dispatch(src, msg.kind, self.t):
+            if fate == PASSED:
                 targets.append(tuple(sink.split(".")))  # type: ignore[arg-type]
         for mod, port in targets:
             if mod == ROBOT:

@@ -253,7 +253,6 @@ class _Builder:
         self.inputs: dict[str, Input] = {}
         self.inhibitors: dict[str, list[Inhibitor]] = {}
         self.resets: list[Reset] = []
-        self.wires: list[tuple[str, str, str, str]] = []  # (src, sink, file, entry)
         self._add_robot()
 
     def _add_robot(self) -> None:

@@ -19,10 +19,19 @@ from ..errors import ConfigError, MessageError
 from .common import Connect, Listen, Mode, Robot, ZenohConfig, errors, settings
 
 
-def _client(zenoh_config: str | None, mode: str | None, connect: list[str] | None, listen: list[str] | None):  # type: ignore[no-untyped-def]
+def _client(  # type: ignore[no-untyped-def]
+    zenoh_config: str | None,
+    mode: str | None,
+    connect: list[str] | None,
+    listen: list[str] | None,
+    port: int | None = None,
+):
+    """A session for a command-line tool; ``port``: the embedded router to find when no bus is configured."""
     from ..bus.session import Bus
 
     s = settings(zenoh_config, mode, connect, listen)
+    if port is not None and not (s.config_file or s.connect):
+        s.connect = [f"tcp/127.0.0.1:{port}"]
     if s.mode is None and not s.config_file:
         s.mode = "client"  # a tool joins the bus without becoming part of the mesh
     return Bus.open(s)

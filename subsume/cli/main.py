@@ -109,15 +109,11 @@ def sim_view(
     listen: Listen = None,
 ) -> None:
     """Watch a running simulation live in a browser (http://127.0.0.1:PORT/) until Ctrl-C."""
-    from ..bus.session import Bus
     from ..sim import world as worlds
     from ..view import Viewer
 
     w = worlds.load(world)
-    s = settings(zenoh_config, mode, connect, listen)
-    if s.mode is None and not s.config_file:
-        s.mode = "client"
-    bus = Bus.open(s)
+    bus = inspect._client(zenoh_config, mode, connect, listen)
     try:
         server = Viewer(bus, robot, w).serve(port)
     except OSError as err:

@@ -387,17 +387,11 @@ def down(
     listen: Listen = None,
 ) -> None:
     """Take a layer off a running robot: stop its modules, then give the layers below their wires back."""
-    from ..bus.session import Bus
-    from .inspect import request_stop
+    from .inspect import _client, request_stop
 
     below = wiring.below_file(layer)
     mods = wiring.layer_modules(layer)
-    s = settings(zenoh_config, mode, connect, listen)
-    if not (s.config_file or s.connect):
-        s.connect = [f"tcp/127.0.0.1:{port}"]
-    if s.mode is None and not s.config_file:
-        s.mode = "client"
-    bus = Bus.open(s)
+    bus = _client(zenoh_config, mode, connect, listen, port)
     try:
         gone = threading.Event()
         left = set(mods)
