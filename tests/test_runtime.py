@@ -85,6 +85,19 @@ def test_malformed_input_is_a_counted_drop_and_the_process_lives(router: Procs, 
     p = router.start("node", "runaway", "--system", "level0", "--clock", "wall")
     assert wait_alive(bus, "runaway")
     src = keys.out("robot", "feelforce", "force")
+    out = Inbox()
+    bus.subscribe(keys.out("robot", "runaway", "heading"), out)
+
+    def until_heading(seq: int) -> int:
+        n = len(out.items)
+        while not out.wait(lambda items: len(items) > n, 0.1):
+            publish(bus, src, [force(seq)])
+            seq += 1
+            assert seq < 400
+        return seq
+
+    # the route is known to be up before the garbage goes out, so none of it is lost on the way
+    seq = until_heading(0)
     bad = [
         b"",
         b"\xff\xfe garbage",
@@ -96,13 +109,7 @@ def test_malformed_input_is_a_counted_drop_and_the_process_lives(router: Procs, 
     ]
     publish(bus, src, bad)
     assert wait_for_status(bus, "runaway", lambda s: s.counters["drops"] >= len(bad))
-    out = Inbox()
-    bus.subscribe(keys.out("robot", "runaway", "heading"), out)
-    seq = 0
-    while not out.wait(lambda items: len(items) >= 1, 0.1):
-        publish(bus, src, [force(seq)])
-        seq += 1
-        assert seq < 200
+    until_heading(seq)
     assert p.poll() is None
 
 
