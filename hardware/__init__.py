@@ -15,6 +15,8 @@ from .base import MotorBase
 #: name -> (module, class, the pip extra that provides its dependencies)
 BACKENDS: dict[str, tuple[str, str, str]] = {
     "sim": ("subsume.hardware.simbase", "SimBase", ""),
+    "create2": ("subsume.hardware.create2", "Create2Base", "serial"),
+    "odrive": ("subsume.hardware.odrive", "ODriveBase", "can"),
 }
 
 

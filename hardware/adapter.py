@@ -29,7 +29,7 @@ from typing import Any
 from ..bus import keys
 from ..bus.config import BusSettings
 from ..bus.mediation import SeqFilter
-from ..bus.messages import Bump, Clock, Encoders, EStop, Odometry, Sonar, Velocity, decode, encode
+from ..bus.messages import Bump, Clock, Encoders, EStop, Message, Odometry, Sonar, Velocity, decode, encode
 from ..bus.process import BusProcess
 from ..errors import MessageError
 from .base import MotorBase
@@ -140,9 +140,17 @@ class Adapter(BusProcess):
             return 0.0, 0.0
         return v, w
 
+    def control(self, cmd: str, msg: Message) -> None:
+        if cmd == "reset":
+            self._reset_base = True  # done on the adapter's loop, which owns the device
+
+    _reset_base = False
+
     def state(self) -> str:
         if self._estop:
             return "estop"
+        if self.base.fault:
+            return f"fault: {self.base.fault}"
         return "driving" if self.base.last_command != (0.0, 0.0) else "stopped"
 
     def beat(self, force: bool = False) -> None:
@@ -218,6 +226,9 @@ class Adapter(BusProcess):
     def _run_device(self) -> None:
         period = 0.02
         while not self.stop.is_set():
+            if self._reset_base:
+                self._reset_base = False
+                self.base.reset()
             self.base.drive(*self.command())
             r = self.base.poll(period)
             if r is not None:

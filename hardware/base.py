@@ -35,6 +35,8 @@ class MotorBase(ABC):
 
     #: True when the base's time is simulated: the adapter then publishes the bus clock from it.
     simulated = False
+    #: what is wrong with the device or its link right now (shown in ``subsume ps``), or None
+    fault: str | None = None
 
     def __init__(self, limits: Limits) -> None:
         self.limits = limits
@@ -78,6 +80,9 @@ class MotorBase(ABC):
     @abstractmethod
     def poll(self, dt: float) -> Readings | None:
         """Advance by ``dt`` seconds (a simulator) or collect what arrived (a device)."""
+
+    def reset(self) -> None:  # noqa: B027 - optional hook
+        """The adapter's reset input: re-arm a base that stopped itself after a fault."""
 
     def _close(self) -> None:  # noqa: B027 - optional hook: most backends have nothing to release
         """Release the device (the motors are already stopped)."""

@@ -124,6 +124,19 @@ class AdapterOptions:
     watchdog: float = 0.3
     track: str | None = None
     noise: bool = True
+    hw_config: str | None = None  # a TOML file with a table per backend ([create2], [odrive])
+    hw: dict[str, object] = field(default_factory=dict)  # backend settings from the command line
+
+
+def hw_settings(pairs: list[str]) -> dict[str, object]:
+    """``--hw KEY=VALUE`` options as a backend table (values are strings; the backend converts them)."""
+    out: dict[str, object] = {}
+    for pair in pairs:
+        key, eq, value = pair.partition("=")
+        if not eq or not key.strip():
+            raise ConfigError(f"{pair!r}: expected KEY=VALUE, e.g. --hw port=/dev/ttyUSB0", entry="--hw")
+        out[key.strip().replace("-", "_")] = value.strip()
+    return out
 
 
 def run_adapter(c: Common, a: AdapterOptions) -> int:
@@ -141,14 +154,17 @@ def run_adapter(c: Common, a: AdapterOptions) -> int:
     if a.duration is not None and not a.duration > 0:
         raise ConfigError(f"--duration {a.duration}: must be > 0", entry="--duration")
     sysm = wiring.load(c.system, c.robot)
-    backend_class(a.backend)  # an unknown backend, or one whose package is missing, fails here
+    cls = backend_class(a.backend)  # an unknown backend, or one whose package is missing, fails here
     base: MotorBase
     if a.backend == "sim":
         from .hardware.simbase import sim_base
 
         base = sim_base(worlds.load(a.world), seed=a.seed, noise=a.noise)
     else:
-        raise ConfigError(f"backend {a.backend!r} cannot be configured from the command line yet", entry="--backend")
+        from .hardware.options import backend_table
+
+        table, source = backend_table(a.hw_config, a.backend, a.hw)
+        base = cls.from_config(table, source)  # type: ignore[attr-defined]
     ad = Adapter(
         c.settings(),
         c.robot,
@@ -209,6 +225,8 @@ def _parser() -> argparse.ArgumentParser:
     a.add_argument("--watchdog", type=float, default=0.3)
     a.add_argument("--track")
     a.add_argument("--no-noise", dest="noise", action="store_false")
+    a.add_argument("--hw-config")
+    a.add_argument("--hw", action="append", default=[], help="a backend setting, KEY=VALUE")
     common(a)
     r = sub.add_parser("router")
     r.add_argument("--listen", "-l", action="append", default=[])
@@ -227,7 +245,16 @@ def main(argv: list[str] | None = None) -> int:
         if args.cmd == "mediator":
             return run_mediator(c, args.host)
         opts = AdapterOptions(
-            args.backend, args.world, args.seed, args.speed, args.duration, args.watchdog, args.track, args.noise
+            args.backend,
+            args.world,
+            args.seed,
+            args.speed,
+            args.duration,
+            args.watchdog,
+            args.track,
+            args.noise,
+            args.hw_config,
+            hw_settings(args.hw),
         )
         return run_adapter(c, opts)
     except ConfigError as err:

@@ -184,7 +184,7 @@ def sim_run(procs: Procs, tmp: Path, *args: str) -> dict:
         str(tmp / "r.json"),
         "--plot",
         str(tmp / "r.png"),
-        "--port",
+        "--router-port",
         str(procs.port),
         *args,
         timeout=240,
@@ -225,7 +225,7 @@ def test_killing_layers_of_a_running_robot_degrades_gracefully(procs: Procs, tmp
         str(tmp_path / "r.json"),
         "--plot",
         "",
-        "--port",
+        "--router-port",
         str(procs.port),
     ]
     runner = subprocess.Popen(
@@ -270,7 +270,7 @@ def start_launcher(procs: Procs, *args: str) -> tuple[subprocess.Popen[bytes], o
     from subsume.bus.session import Bus
 
     p = subprocess.Popen(
-        [sys.executable, "-m", "subsume", *args, "--port", str(procs.port)],
+        [sys.executable, "-m", "subsume", *args, "--router-port", str(procs.port)],
         env={**procs.env, "SUBSUME_ZENOH_CONNECT": ""},
         cwd=ROOT,
         stdout=subprocess.DEVNULL,
@@ -291,7 +291,7 @@ def test_a_layer_attached_to_a_running_robot_and_taken_down_again(procs: Procs, 
         assert wait_alive(bus, "robot", 60)
         pids_before = {n: p.status.pid for n, p in _ps(bus).items() if p.status}  # type: ignore[union-attr]
         layer = subprocess.Popen(
-            [sys.executable, "-m", "subsume", "up", "wander", "--attach", "--port", str(procs.port)],
+            [sys.executable, "-m", "subsume", "up", "wander", "--attach", "--router-port", str(procs.port)],
             env=env,
             cwd=ROOT,
             stdout=subprocess.DEVNULL,
@@ -306,7 +306,7 @@ def test_a_layer_attached_to_a_running_robot_and_taken_down_again(procs: Procs, 
         after = {n: p.status.pid for n, p in _ps(bus).items() if p.status}  # type: ignore[union-attr]
         for name in ("turn", "runaway", "feelforce", "mediator@robot", "robot"):
             assert after[name] == pids_before[name], f"{name} was restarted"
-        r = procs.run("down", "wander", "--port", str(procs.port), env={"SUBSUME_ZENOH_CONNECT": ""})
+        r = procs.run("down", "wander", "--router-port", str(procs.port), env={"SUBSUME_ZENOH_CONNECT": ""})
         assert r.returncode == 0, r.stderr
         assert "avoid" in r.stdout and "wander" in r.stdout
         assert layer.wait(20) in (0, 1)  # its children were stopped under it

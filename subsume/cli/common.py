@@ -27,6 +27,29 @@ Connect = Annotated[
 ]
 Listen = Annotated[list[str] | None, typer.Option("--listen", "-l", help="Zenoh endpoint to listen on (repeatable).")]
 
+# the motor base (hardware/): each backend reads its table of --hw-config, with these over it
+DevicePort = Annotated[
+    str | None, typer.Option("--port", help="create2: serial device (/dev/ttyUSB0); odrive+socketcand: TCP port.")
+]
+CanInterface = Annotated[
+    str | None, typer.Option("--can-interface", help="odrive: python-can interface (socketcan, socketcand, ...).")
+]
+Channel = Annotated[str | None, typer.Option("--channel", help="odrive: CAN channel (can0).")]
+HwConfig = Annotated[
+    str | None,
+    typer.Option("--hw-config", envvar="SUBSUME_HW_CONFIG", help="TOML file with a [create2] or [odrive] table."),
+]
+HwSetting = Annotated[
+    list[str] | None, typer.Option("--hw", help="Any backend setting, KEY=VALUE (repeatable), e.g. left_node=3.")
+]
+
+
+def hw_args(port: str | None, can_interface: str | None, channel: str | None, hw: list[str] | None) -> list[str]:
+    """The hardware options as ``--hw KEY=VALUE`` arguments of the adapter process."""
+    named = {"port": port, "can_interface": can_interface, "channel": channel}
+    out = [f"{k}={v}" for k, v in named.items() if v is not None] + list(hw or [])
+    return [a for pair in out for a in ("--hw", pair)]
+
 
 def settings(
     zenoh_config: str | None, mode: str | None, connect: list[str] | None, listen: list[str] | None

@@ -353,3 +353,23 @@ def resume(
     """Thaw a paused local module process (SIGCONT)."""
     pid = _signal_local(robot, module, signal.SIGCONT)
     typer.echo(f"resumed {module} (pid {pid})")
+
+
+@errors
+def reset(
+    module: Annotated[str, typer.Argument(help="The module to reset; `robot` re-arms a motor base after a fault.")],
+    robot: Robot = "robot",
+    zenoh_config: ZenohConfig = None,
+    mode: Mode = None,
+    connect: Connect = None,
+    listen: Listen = None,
+) -> None:
+    """Pulse a module's reset input: back to its initial state (the paper's reset)."""
+    from ..bus.messages import Header, Signal, encode
+
+    bus = _client(zenoh_config, mode, connect, listen)
+    try:
+        bus.put(keys.control(robot, module, "reset"), encode(Signal(0.0), Header("cli", 0, time.time())))
+        typer.echo(f"reset {module}")
+    finally:
+        bus.close()

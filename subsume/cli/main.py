@@ -6,7 +6,7 @@ from typing import Annotated
 
 import typer
 
-from . import chaos, inspect, processes, systems, up
+from . import chaos, emulate, inspect, processes, systems, up
 from .common import Connect, Listen, Mode, Robot, ZenohConfig, errors, settings
 
 app = typer.Typer(
@@ -29,10 +29,13 @@ app.command(rich_help_panel="Inspect")(inspect.echo)
 app.command(rich_help_panel="Faults")(inspect.kill)
 app.command(rich_help_panel="Faults")(inspect.pause)
 app.command(rich_help_panel="Faults")(inspect.resume)
+app.command(rich_help_panel="Faults")(inspect.reset)
 app.command(rich_help_panel="Faults")(chaos.chaos)
 app.command(rich_help_panel="Systems")(systems.check)
 app.command(rich_help_panel="Systems")(systems.graph)
 app.command(rich_help_panel="Systems")(systems.systems)
+
+app.add_typer(emulate.app, name="emulate", rich_help_panel="Hardware")
 
 sim_app = typer.Typer(help="Run control systems in the simulator, score and plot the runs.", no_args_is_help=True)
 app.add_typer(sim_app, name="sim", rich_help_panel="Run")
@@ -50,7 +53,7 @@ def sim_run(
     plot: Annotated[str | None, typer.Option("--plot", help="Write the Figure-9-style plot here (PNG).")] = "run.png",
     noise: Annotated[bool, typer.Option("--noise/--no-noise", help="Seeded sonar and odometry noise.")] = True,
     track: Annotated[str | None, typer.Option("--track", help="Keep the ground-truth track (JSON) here.")] = None,
-    port: Annotated[int, typer.Option("--port", help="Port of the embedded router; 0 picks a free one.")] = 0,
+    port: Annotated[int, typer.Option("--router-port", help="Port of the embedded router; 0 picks a free one.")] = 0,
     logs: Annotated[str | None, typer.Option("--logs", help="Write each process's log to DIR/<name>.log.")] = None,
     robot: Robot = "robot",
     zenoh_config: ZenohConfig = None,

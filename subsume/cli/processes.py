@@ -9,7 +9,20 @@ from typing import Annotated
 import typer
 
 from .. import procs
-from .common import Connect, Listen, Mode, Robot, ZenohConfig, errors
+from .common import (
+    CanInterface,
+    Channel,
+    Connect,
+    DevicePort,
+    HwConfig,
+    HwSetting,
+    Listen,
+    Mode,
+    Robot,
+    ZenohConfig,
+    errors,
+    hw_args,
+)
 
 Clock = Annotated[
     str,
@@ -70,7 +83,7 @@ def mediator(
 @errors
 def adapter(
     system: SystemOpt = "level0",
-    backend: Annotated[str, typer.Option("--backend", "-b", help="sim (more in hardware/).")] = "sim",
+    backend: Annotated[str, typer.Option("--backend", "-b", help="sim, create2 or odrive.")] = "sim",
     world: Annotated[str, typer.Option("--world", "-w", help="World name or file (sim backend).")] = "suite",
     seed: Annotated[int, typer.Option("--seed", help="Seed of the simulation's noise.")] = 0,
     speed: Annotated[float, typer.Option("--speed", help="Sim seconds per wall second.")] = 1.0,
@@ -80,6 +93,11 @@ def adapter(
     ] = 0.3,
     track: Annotated[str | None, typer.Option("--track", help="Write the ground-truth track (JSON) here.")] = None,
     noise: Annotated[bool, typer.Option("--noise/--no-noise", help="Seeded sonar and odometry noise.")] = True,
+    port: DevicePort = None,
+    can_interface: CanInterface = None,
+    channel: Channel = None,
+    hw_config: HwConfig = None,
+    hw: HwSetting = None,
     robot: Robot = "robot",
     zenoh_config: ZenohConfig = None,
     mode: Mode = None,
@@ -88,7 +106,10 @@ def adapter(
 ) -> None:
     """Run the hardware adapter: the only process that touches the (simulated or real) base."""
     c = _common(system, robot, "auto", zenoh_config, mode, connect, listen)
-    a = procs.AdapterOptions(backend, world, seed, speed, duration, watchdog, track, noise)
+    pairs = hw_args(port, can_interface, channel, hw)[1::2]
+    a = procs.AdapterOptions(
+        backend, world, seed, speed, duration, watchdog, track, noise, hw_config, procs.hw_settings(pairs)
+    )
     raise typer.Exit(procs.run_adapter(c, a))
 
 

@@ -31,7 +31,21 @@ from ..bus import keys
 from ..bus.config import BusSettings
 from ..errors import BusError, ConfigError
 from ..launch import Launcher, Supervisor, wait_alive
-from .common import Connect, Listen, Mode, Robot, ZenohConfig, errors, settings
+from .common import (
+    CanInterface,
+    Channel,
+    Connect,
+    DevicePort,
+    HwConfig,
+    HwSetting,
+    Listen,
+    Mode,
+    Robot,
+    ZenohConfig,
+    errors,
+    hw_args,
+    settings,
+)
 
 
 def _port_free(port: int) -> bool:
@@ -80,6 +94,8 @@ class Options:
     noise: bool = True
     log_dir: str | None = None
     attach: bool = False
+    hw_config: str | None = None
+    hw_args: list[str] = field(default_factory=list)  # --hw KEY=VALUE for the adapter
 
 
 class Stack:
@@ -105,9 +121,9 @@ class Stack:
         if start_router:
             if not _port_free(opts.port):
                 raise ConfigError(
-                    f"port {opts.port} on 127.0.0.1 is taken (another `subsume up`?): pass --port, or --no-router "
-                    "to join the bus that is already there",
-                    entry="--port",
+                    f"port {opts.port} on 127.0.0.1 is taken (another `subsume up`?): pass --router-port, "
+                    "or --no-router to join the bus that is already there",
+                    entry="--router-port",
                 )
             self.settings.connect = [f"tcp/127.0.0.1:{opts.port}"]
         env = {"SUBSUME_CLOCK": opts.clock}
@@ -165,6 +181,9 @@ class Stack:
             ]
             if not self.opts.noise:
                 args.append("--no-noise")
+            if self.opts.hw_config:
+                args += ["--hw-config", self.opts.hw_config]
+            args += self.opts.hw_args
             if self.opts.duration is not None:
                 args += ["--duration", str(self.opts.duration)]
             if self.opts.track:
@@ -302,7 +321,7 @@ RouterOpt = Annotated[
     bool | None,
     typer.Option("--router/--no-router", help="Start the embedded router (default: unless a bus is configured)."),
 ]
-Port = Annotated[int, typer.Option("--port", help="Port of the embedded router on 127.0.0.1.")]
+Port = Annotated[int, typer.Option("--router-port", help="Port of the embedded router on 127.0.0.1.")]
 Logs = Annotated[str | None, typer.Option("--logs", help="Write each process's log to DIR/<name>.log.")]
 
 
@@ -310,7 +329,12 @@ Logs = Annotated[str | None, typer.Option("--logs", help="Write each process's l
 def up(
     system: SystemArg = "explore",
     world: Annotated[str, typer.Option("--world", "-w", help="World of the sim backend.")] = "suite",
-    backend: Annotated[str, typer.Option("--backend", "-b", help="Hardware backend.")] = "sim",
+    backend: Annotated[str, typer.Option("--backend", "-b", help="Hardware backend: sim, create2, odrive.")] = "sim",
+    port_: DevicePort = None,
+    can_interface: CanInterface = None,
+    channel: Channel = None,
+    hw_config: HwConfig = None,
+    hw: HwSetting = None,
     seed: Annotated[int, typer.Option("--seed")] = 0,
     speed: Annotated[float, typer.Option("--speed", help="Sim seconds per wall second.")] = 1.0,
     host: Host = None,
@@ -343,6 +367,7 @@ def up(
     if restart is not None and restart not in wiring.RESTART_POLICIES:
         raise typer.BadParameter(f"expected one of {', '.join(wiring.RESTART_POLICIES)}", param_hint="--restart")
     opts = Options(system, robot, host or [], router, port, backend, world, seed, speed, log_dir=logs, attach=attach)
+    opts.hw_config, opts.hw_args = hw_config, hw_args(port_, can_interface, channel, hw)
     below = wiring.below_file(system) if attach else None
     stack = Stack(opts, settings(zenoh_config, mode, connect, listen))
     stop = threading.Event()
