@@ -190,6 +190,7 @@ class Create2Base(MotorBase):
         self._counts: tuple[int, int] | None = None  # last raw 16-bit counts
         self._total = [0, 0]  # unwrapped counts since start
         self._last_frame = 0.0
+        self.last: Readings | None = None  # the latest reading
         self._last_sent: tuple[bytes, float] = (b"", 0.0)
         self.counters.extra.update({"reconnects": 0, "link_faults": 0, "oi_passive": 0, "wheel_drops": 0})
         self._connect(time.monotonic())
@@ -262,7 +263,8 @@ class Create2Base(MotorBase):
         self.backoff.succeeded()
         for values in frames:
             self._frame(values, now)
-        return Readings(now, None, self.odo.odometry(), (self._total[0], self._total[1]), self._bump)
+        self.last = Readings(now, None, self.odo.odometry(), (self._total[0], self._total[1]), self._bump)
+        return self.last
 
     def _frame(self, p: dict[int, int], now: float) -> None:
         counts = (p[LEFT_COUNTS], p[RIGHT_COUNTS])

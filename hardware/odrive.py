@@ -49,7 +49,7 @@ def arbitration_id(node: int, cmd: int) -> int:
 
 
 def set_axis_state(node: int, state: int) -> tuple[int, bytes]:
-    return arbitration_id(node, SET_AXIS_STATE), struct.pack("<I", state)
+    return arbitration_id(node, SET_AXIS_STATE), struct.pack("<I4x", state)  # 8 bytes, as the DBC files have it
 
 
 def set_controller_mode(node: int, control_mode: int, input_mode: int) -> tuple[int, bytes]:
