@@ -46,7 +46,8 @@ class Options:
         raw = self.cfg[name]
         value = _coerce(raw, typ)
         if value is None:
-            raise ConfigError(f"{raw!r} is not a {typ.__name__}", file=self.source, entry=f"{self.table}.{name}")
+            what = {int: "an integer", float: "a number", str: "a string"}.get(typ, typ.__name__)
+            raise ConfigError(f"{raw!r} is not {what}", file=self.source, entry=f"{self.table}.{name}")
         if lo is not None and hi is not None and not lo <= value <= hi:
             raise ConfigError(f"{value} is outside {lo}..{hi}", file=self.source, entry=f"{self.table}.{name}")
         return value
