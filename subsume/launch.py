@@ -150,7 +150,13 @@ def wait_alive(
 class Supervisor:
     """Restart policies for the children of a launcher: ``never`` (a killed module stays dead, so its
     layer's loss is visible), ``on-failure`` (any exit but a clean one, 0 or SIGTERM), ``always``; with
-    exponential backoff and a limit on restarts."""
+    exponential backoff and a limit on restarts.
+
+    A hung child is a failure too: one with a restart policy whose heartbeat (``last_beat``) stopped for
+    ``hung_after`` seconds — frozen, or its loop stuck while Zenoh's threads keep its session up — is
+    SIGKILLed, and restarted like any other failure. A child that never beat is not judged, nor is any
+    while most children are unheard (then it is the supervisor's own link that is down).
+    """
 
     def __init__(
         self,
@@ -161,8 +167,12 @@ class Supervisor:
         backoff: float = 0.5,
         max_backoff: float = 8.0,
         log: Callable[[str], None] = lambda _m: None,
+        last_beat: Callable[[str], float | None] | None = None,
+        hung_after: float = 1.0,
     ) -> None:
         self.launcher = launcher
+        self.last_beat = last_beat
+        self.hung_after = hung_after
         self.policies = policies
         self.limit = limit
         self.backoff = backoff
@@ -179,6 +189,7 @@ class Supervisor:
 
     def poll(self) -> None:
         now = time.monotonic()
+        self._kill_hung(now)
         for name, rc in self.launcher.exited():
             if name in self.done or name in self._due:
                 continue
@@ -197,6 +208,24 @@ class Supervisor:
             if now >= at:
                 del self._due[name]
                 self.launcher.respawn(name)
+
+    def _kill_hung(self, now: float) -> None:
+        if self.last_beat is None:
+            return
+        heard = [t for t in map(self.last_beat, self.launcher.children) if t is not None]
+        fresh = sum(1 for t in heard if now - t <= self.hung_after / 2)
+        if fresh * 2 < len(heard):
+            return  # most are unheard: the supervisor's own link is down (a router restarting), not they
+        for name, child in list(self.launcher.children.items()):
+            if child.proc.poll() is not None or self.policies.get(name, "never") == "never":
+                continue
+            seen = self.last_beat(name)
+            if seen is None or seen < child.started or now - seen <= self.hung_after:
+                continue
+            self.log(f"{name} hung (no heartbeat for {now - seen:.1f} s): killing it")
+            with contextlib.suppress(ProcessLookupError):
+                os.killpg(child.proc.pid, signal.SIGKILL)
+            child.proc.wait()
 
     def all_done(self) -> bool:
         return bool(self.launcher.children) and len(self.done) == len(self.launcher.children)

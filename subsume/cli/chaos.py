@@ -31,6 +31,10 @@ def chaos(
     only: Annotated[
         str | None, typer.Option("--only", help="Only modules of this layer (a layer file's name, e.g. wander).")
     ] = None,
+    sweep: Annotated[
+        bool,
+        typer.Option("--sweep", help="SIGKILL every module once, in name order, one per interval; then stop."),
+    ] = False,
     robot: Robot = "robot",
     zenoh_config: ZenohConfig = None,
     mode: Mode = None,
@@ -43,6 +47,7 @@ def chaos(
     allowed = set(wiring.layer_modules(only)) if only else None
     rng = random.Random(seed)
     bus = _client(zenoh_config, mode, connect, listen)
+    swept: set[str] = set()
     frozen: dict[int, tuple[str, float]] = {}  # pid -> (module, thaw at)
     t0 = time.monotonic()
     try:
@@ -60,12 +65,17 @@ def chaos(
                 cands = [m for m in alive if m != "robot" and not m.startswith("mediator@")]
                 cands = [m for m in cands if (allowed is None or m in allowed) and find_local(robot, m)]
                 cands = [m for m in cands if not any(n == m for n, _ in frozen.values())]
+                if sweep:
+                    cands = sorted(set(cands) - swept)[:1]
+                if not cands and sweep and swept:
+                    break  # every module has been killed once
                 if not cands:
                     typer.echo(f"{now - t0:8.2f} s  nothing to break")
                 else:
                     victim = rng.choice(cands)
+                    swept.add(victim)
                     pid = find_local(robot, victim)[0]
-                    if rng.random() < pause:
+                    if not sweep and rng.random() < pause:
                         _signal(pid, signal.SIGSTOP)
                         frozen[pid] = (victim, now + pause_for)
                         typer.echo(f"{now - t0:8.2f} s  pause  {victim} (pid {pid}) for {pause_for:g} s")

@@ -267,6 +267,8 @@ def process_name(argv: list[str]) -> tuple[str, str] | None:
         return robot, f"mediator@{host}"
     if cmd == "adapter":
         return robot, "robot"
+    if cmd == "router":  # serves every robot on its bus
+        return robot, "router"
     return None
 
 

@@ -130,6 +130,10 @@ class Stack:
         self.launcher = Launcher(self.settings, opts.robot, log_dir=opts.log_dir, env=env)
         self.bus: Any = None
         self.stopping = threading.Event()
+        self.beats: dict[str, float] = {}  # process -> monotonic time of its last heartbeat
+
+    def _on_beat(self, key: str, _payload: bytes) -> None:
+        self.beats[keys.last_chunk(key)] = time.monotonic()
 
     def common(self) -> list[str]:
         return ["--system", self.file, "--robot", self.opts.robot]
@@ -142,12 +146,10 @@ class Stack:
         if self.start_router:
             L.spawn("router", ["router", "--listen", f"tcp/127.0.0.1:{self.opts.port}"])
             _wait_listening(self.opts.port, 10.0, L)
-        client = BusSettings(
-            self.settings.config_file,
-            "client" if not self.settings.config_file else None,
-            list(self.settings.connect),
-        )
-        self.bus = Bus.open(client)
+        # a peer like the children, so that it hears their heartbeats over direct links even while the
+        # router restarts (a client would go deaf, and the supervisor could not tell hung from unheard)
+        self.bus = Bus.open(BusSettings(self.settings.config_file, None, list(self.settings.connect)))
+        self.bus.subscribe(keys.status(self.opts.robot), self._on_beat)
         first = [f"mediator@{h}" for h in self.mediator_hosts]
         modules = self.modules
         if self.opts.attach:
@@ -199,7 +201,7 @@ class Stack:
         policies = {m: override or self.system.modules[m].restart for m in self.modules}
         policies.update({n: "on-failure" for n in self.launcher.children if n.startswith("mediator@")})
         policies.update({"robot": "on-failure", "router": "on-failure"})
-        return Supervisor(self.launcher, policies, log=log)
+        return Supervisor(self.launcher, policies, log=log, last_beat=self.beats.get)
 
     def _await(self, names: list[str], timeout: float) -> None:
         seen = wait_alive(self.bus, self.opts.robot, names, timeout, stop=lambda: bool(self.launcher.exited()))
