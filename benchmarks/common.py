@@ -128,7 +128,9 @@ def rss_mb(pid: int) -> float:
     return float("nan")
 
 
-def histogram(path: Path, series: dict[str, Sequence[float]], title: str, unit: str = "ms") -> None:
+def histogram(
+    path: Path, series: dict[str, Sequence[float]], title: str, unit: str = "ms", counted: str = "messages"
+) -> None:
     import matplotlib
 
     matplotlib.use("Agg")
@@ -141,7 +143,7 @@ def histogram(path: Path, series: dict[str, Sequence[float]], title: str, unit: 
     for name, xs in series.items():
         ax.hist(np.asarray(xs) * k, bins=bins, alpha=0.55, label=f"{name} (p50 {pct(xs, 50) * k:.2f} {unit})")
     ax.set_xlabel(f"latency [{unit}]")
-    ax.set_ylabel("messages")
+    ax.set_ylabel(counted)
     ax.set_title(title, fontsize=10)
     ax.legend(fontsize=8)
     fig.tight_layout()
