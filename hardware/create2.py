@@ -312,7 +312,7 @@ class Create2Base(MotorBase):
         if self._ser is None:
             return
         try:
-            self._write(bytes([START, MODE_OPCODE[self.mode]]))
+            self._write(bytes([START, MODE_OPCODE[self.mode], PAUSE_RESUME, 1]))  # the mode, and the stream on
         except (serial.SerialException, OSError) as err:
             self._lost(f"write to {self.port} failed: {err}", time.monotonic())
             return

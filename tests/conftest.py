@@ -203,3 +203,25 @@ class Inbox:
     def msgs(self) -> list[object]:
         with self._cv:
             return [m for _, _, m in self.items]
+
+
+def pump(base: object, until: Callable[[], bool], v: float = 0.0, w: float = 0.0, timeout: float = 5.0) -> bool:
+    """Run the adapter's device loop on a motor base (drive, poll, every 10 ms) until ``until()`` holds."""
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        base.drive(v, w)  # type: ignore[attr-defined]
+        base.poll(0.01)  # type: ignore[attr-defined]
+        if until():
+            return True
+        time.sleep(0.01)  # the loop's period, not a synchronisation
+    return False
+
+
+def until(pred: Callable[[], bool], timeout: float = 5.0) -> bool:
+    """Look at an emulated device every 10 ms until ``pred()`` holds (it has no event to await)."""
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        if pred():
+            return True
+        time.sleep(0.01)
+    return False

@@ -6,12 +6,14 @@ to Passive, checksum errors, an unplugged cable, a device reset, and Stop on clo
 from __future__ import annotations
 
 import time
-from collections.abc import Callable, Iterator
+from collections.abc import Iterator
 from pathlib import Path
 
 import pytest
+from conftest import Procs, pump, until
 from hypothesis import given
 from hypothesis import strategies as st
+from test_runtime import wait_for_status
 
 from subsume.errors import ConfigError
 from subsume.hardware import create2 as oi
@@ -98,18 +100,6 @@ def base(emu: Create2Emulator) -> Iterator[Create2Base]:
         b.close()
 
 
-def pump(b: Create2Base, until: Callable[[], bool], v: float = 0.0, w: float = 0.0, timeout: float = 5.0) -> bool:
-    """Run the adapter's device loop (drive, poll, every 10 ms) until ``until()`` holds."""
-    deadline = time.monotonic() + timeout
-    while time.monotonic() < deadline:
-        b.drive(v, w)
-        b.poll(0.01)
-        if until():
-            return True
-        time.sleep(0.01)  # the loop's period, not a synchronisation
-    return False
-
-
 def test_start_safe_stream_then_drive_direct_moves_the_wheels(emu: Create2Emulator, base: Create2Base) -> None:
     assert pump(base, lambda: len(emu.snapshot().commands) >= 4)
     assert emu.snapshot().commands[:4] == [bytes([128]), bytes([131]), oi.drive_direct(0, 0), oi.stream(oi.STREAMED)]
@@ -185,9 +175,25 @@ def test_close_stops_the_wheels_then_stops_the_oi(emu: Create2Emulator, base: Cr
     assert pump(base, lambda: emu.snapshot().left == 200, v=0.2)
     base.close()
     base.close()  # twice is fine
-    deadline = time.monotonic() + 2.0
-    while emu.snapshot().mode != 0 and time.monotonic() < deadline:
-        time.sleep(0.01)  # the emulator's 15 ms loop reads the bytes
+    assert until(lambda: emu.snapshot().mode == 0)  # the emulator's 15 ms loop reads the bytes
     s = emu.snapshot()
     assert s.mode == 0 and s.left == 0 and s.right == 0
     assert s.commands[-3:] == [oi.drive_direct(0, 0), bytes([150, 0]), bytes([173])]
+
+
+def test_the_adapter_shows_the_fall_to_passive_and_subsume_reset_re_arms(emu: Create2Emulator, router: Procs) -> None:
+    from subsume.bus.config import BusSettings
+    from subsume.bus.session import Bus
+
+    router.start("adapter", "--system", "level0", "--backend", "create2", "--port", emu.path)
+    bus = Bus.open(BusSettings(mode="client", connect=[router.endpoint]))
+    try:
+        assert wait_for_status(bus, "robot", lambda s: s.counters.get("oi_mode") == 2, 15)  # in Safe mode
+        emu.wheel_drop(True, False)
+        assert wait_for_status(bus, "robot", lambda s: s.state.startswith("fault: OI fell to passive"))
+        emu.wheel_drop(False, False)
+        r = router.run("reset", "robot")
+        assert r.returncode == 0, r.stderr
+        assert wait_for_status(bus, "robot", lambda s: s.state == "stopped" and s.counters["oi_mode"] == 2)
+    finally:
+        bus.close()

@@ -11,14 +11,13 @@ backend itself, then the real adapter process in front of it.
 from __future__ import annotations
 
 import math
-import time
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import msgpack
 import pytest
-from conftest import Inbox, Procs
+from conftest import Inbox, Procs, pump, until
 from test_adapter import FWD, MOTORS, Driver
 from test_runtime import wait_alive, wait_for_status
 
@@ -121,27 +120,6 @@ def rig(request: pytest.FixtureRequest, tmp_path: Path) -> Iterator[Rig]:
             close()
 
 
-def pump(b: MotorBase, until: Callable[[], bool], v: float = 0.0, w: float = 0.0, timeout: float = 5.0) -> bool:
-    """The adapter's device loop (drive, poll, every 10 ms) until ``until()`` holds."""
-    deadline = time.monotonic() + timeout
-    while time.monotonic() < deadline:
-        b.drive(v, w)
-        b.poll(0.01)
-        if until():
-            return True
-        time.sleep(0.01)  # the loop's period, not a synchronisation
-    return False
-
-
-def until(pred: Callable[[], bool], timeout: float = 5.0) -> bool:
-    deadline = time.monotonic() + timeout
-    while time.monotonic() < deadline:
-        if pred():
-            return True
-        time.sleep(0.01)  # an emulated device has no event to await: look at it every 10 ms
-    return False
-
-
 def moving(rig: Rig, at_least: float) -> Callable[[], bool]:
     return lambda: (rig.speed() or 0.0) >= at_least - 1e-3
 
@@ -239,6 +217,8 @@ def test_the_wander_robot_runs_unchanged_and_stops_the_base_on_ctrl_c(rig: Rig, 
         bus.subscribe("subsume/robot/out/robot/odometry", odo)  # type: ignore[attr-defined]
         assert until(moving(rig, 0.2), 30.0)  # WANDER and AVOID drive FORWARD; the base's wheels turn
         assert odo.wait(lambda items: any(m.s > 0.05 for _, _, m in items), 10.0)  # type: ignore[attr-defined]
+        r = procs.run("ps", "--counters", "robot", env={"SUBSUME_ZENOH_CONNECT": procs.endpoint})
+        assert rig.garbage_counter in r.stdout and "link_faults" in r.stdout, r.stdout  # the link, counted
     finally:
         bus.close()  # type: ignore[attr-defined]
     assert procs.stop(up, signal.SIGINT, timeout=30) == 0

@@ -6,12 +6,12 @@ arming, driving with direction and gearing, a lost heartbeat, an axis error, a r
 from __future__ import annotations
 
 import struct
-import time
-from collections.abc import Callable, Iterator
+from collections.abc import Iterator
 from pathlib import Path
 
 import cantools
 import pytest
+from conftest import pump, until
 
 from subsume.errors import ConfigError
 from subsume.hardware import odrive as cs
@@ -111,18 +111,6 @@ def base(hub: CanHub, emu: ODriveEmulator) -> Iterator[ODriveBase]:
         b.close()
 
 
-def pump(b: ODriveBase, until: Callable[[], bool], v: float = 0.0, w: float = 0.0, timeout: float = 5.0) -> bool:
-    """Run the adapter's device loop (drive, poll, every 10 ms) until ``until()`` holds."""
-    deadline = time.monotonic() + timeout
-    while time.monotonic() < deadline:
-        b.drive(v, w)
-        b.poll(0.01)
-        if until():
-            return True
-        time.sleep(0.01)  # the loop's period, not a synchronisation
-    return False
-
-
 def turns(v_wheel: float) -> float:
     return v_wheel / (2 * 3.141592653589793 * 0.1) * 2.0
 
@@ -179,9 +167,7 @@ def test_garbage_frames_are_counted_and_ignored(emu: ODriveEmulator, base: ODriv
 def test_close_zeroes_and_idles_both_axes(emu: ODriveEmulator, base: ODriveBase) -> None:
     assert pump(base, lambda: emu.snapshot()[4].input_vel > 0, v=0.2)
     base.close()
-    deadline = time.monotonic() + 2.0
-    while any(a.state != cs.AXIS_IDLE for a in emu.snapshot().values()) and time.monotonic() < deadline:
-        time.sleep(0.01)  # the frames cross the hub
+    assert until(lambda: all(a.state == cs.AXIS_IDLE for a in emu.snapshot().values()))  # across the hub
     assert all(a.state == cs.AXIS_IDLE and a.input_vel == 0 for a in emu.snapshot().values())
     last = emu.snapshot()[4].received[-2:]
     assert last == [

@@ -13,8 +13,9 @@ import contextlib
 import logging
 import selectors
 import socket
-import threading
 import time
+
+from . import Device
 
 log = logging.getLogger("subsume.canhub")
 
@@ -22,29 +23,20 @@ log = logging.getLogger("subsume.canhub")
 JOIN_GRACE = 0.05
 
 
-class CanHub:
+class CanHub(Device):
+    name = "canhub"
+
     def __init__(self, host: str = "127.0.0.1", port: int = 0) -> None:
+        super().__init__()
         self._srv = socket.create_server((host, port))
         self.host, self.port = self._srv.getsockname()[:2]
         self._sel = selectors.DefaultSelector()
         self._sel.register(self._srv, selectors.EVENT_READ)
         self._clients: dict[socket.socket, _Client] = {}
-        self._stop = threading.Event()
-        self._thread: threading.Thread | None = None
         self.frames = 0
         self.bad = 0
 
-    def start(self) -> CanHub:
-        self._thread = threading.Thread(target=self.serve, name="canhub", daemon=True)
-        self._thread.start()
-        return self
-
-    def close(self) -> None:
-        self._stop.set()
-        if self._thread is not None:
-            self._thread.join(2.0)
-
-    def serve(self) -> None:
+    def _run(self) -> None:
         try:
             while not self._stop.is_set():
                 for key, _ in self._sel.select(0.05):

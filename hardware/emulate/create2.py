@@ -19,6 +19,7 @@ from dataclasses import dataclass, field
 import serial
 
 from .. import create2 as oi
+from . import Device
 from .cable import PtyCable
 
 # opcode -> data bytes that follow (-1: a count, then that many packet ids)
@@ -54,8 +55,11 @@ class EmulatorState:
     unknown: int = 0
 
 
-class Create2Emulator:
+class Create2Emulator(Device):
+    name = "create2-emulator"
+
     def __init__(self, link: str | None = None, *, period: float = 0.015, seed: int = 0) -> None:
+        super().__init__()
         self.cable = PtyCable(link)
         self.period = period
         self.s = EmulatorState()
@@ -65,8 +69,6 @@ class Create2Emulator:
         self._garbage = 0
         self._corrupt = 0
         self._silent_until = 0.0
-        self._stop = threading.Event()
-        self._thread: threading.Thread | None = None
         self._ser: serial.Serial | None = None
 
     @property
@@ -74,16 +76,7 @@ class Create2Emulator:
         """Where the host (the backend) opens its serial port."""
         return self.cable.host_path
 
-    def start(self) -> Create2Emulator:
-        self._open()
-        self._thread = threading.Thread(target=self._run, name="create2-emulator", daemon=True)
-        self._thread.start()
-        return self
-
-    def close(self) -> None:
-        self._stop.set()
-        if self._thread is not None:
-            self._thread.join(2.0)
+    def _release(self) -> None:
         if self._ser is not None:
             self._ser.close()
         self.cable.close()

@@ -23,6 +23,7 @@ from typing import Any
 import can
 
 from .. import odrive as cs
+from . import Device
 
 ERROR_ESTOP_REQUESTED = 0x4000  # fw 0.5 AXIS_ERROR_ESTOP_REQUESTED
 POSITION_CONTROL = 3
@@ -41,7 +42,9 @@ class EmulatedAxis:
     received: list[tuple[int, bytes]] = field(default_factory=list)  # (cmd, data) in order
 
 
-class ODriveEmulator:
+class ODriveEmulator(Device):
+    name = "odrive-emulator"
+
     def __init__(
         self,
         bus_kwargs: Mapping[str, Any],
@@ -53,6 +56,7 @@ class ODriveEmulator:
         vel_limit: float = 2.0,
         seed: int = 0,
     ) -> None:
+        super().__init__()
         self.bus_kwargs = dict(bus_kwargs)
         self.axes = {n: EmulatedAxis(n) for n in nodes}
         self.firmware = firmware
@@ -62,20 +66,12 @@ class ODriveEmulator:
         self.rnd = random.Random(seed)
         self._silent_until = 0.0
         self._garbage = 0
-        self._stop = threading.Event()
-        self._thread: threading.Thread | None = None
         self.bus: can.BusABC | None = None
 
-    def start(self) -> ODriveEmulator:
+    def _open(self) -> None:
         self.bus = can.Bus(**self.bus_kwargs)
-        self._thread = threading.Thread(target=self._run, name="odrive-emulator", daemon=True)
-        self._thread.start()
-        return self
 
-    def close(self) -> None:
-        self._stop.set()
-        if self._thread is not None:
-            self._thread.join(2.0)
+    def _release(self) -> None:
         if self.bus is not None:
             self.bus.shutdown()
 

@@ -110,6 +110,16 @@ def render_ps(procs: dict[str, ProcInfo]) -> str:
     return "\n".join(lines)
 
 
+def render_counters(name: str, p: ProcInfo | None) -> str:
+    """All of one process's counters (a motor base's link faults, drops, battery ...), one per line."""
+    if p is None or p.status is None:
+        return f"{name}: no heartbeat heard"
+    c = p.status.counters
+    rows = [f"{name}  ({p.status.state})"]
+    rows += [f"  {k:<20} {v:g}" for k, v in sorted(c.items())]
+    return "\n".join(rows)
+
+
 def render_wires(wires: list[Wires]) -> str:
     lines = [
         f"{'WIRE (SINK)':<22} {'HOST':<8} {'IN CONTROL':<20} {'LEFT':>6} "
@@ -129,6 +139,10 @@ def render_wires(wires: list[Wires]) -> str:
 def ps(
     robot: Robot = "robot",
     watch: Annotated[bool, typer.Option("--watch", "-w", help="Refresh every second until Ctrl-C.")] = False,
+    counters: Annotated[
+        list[str] | None,
+        typer.Option("--counters", "-c", help="Every counter of this process (repeatable), e.g. -c robot."),
+    ] = None,
     zenoh_config: ZenohConfig = None,
     mode: Mode = None,
     connect: Connect = None,
@@ -140,6 +154,8 @@ def ps(
         while True:
             procs, wires = snapshot(bus, robot)
             out = render_ps(procs)
+            for name in counters or []:
+                out += "\n\n" + render_counters(name, procs.get(name))
             if wires:
                 out += "\n\n" + render_wires(wires)
             if watch:
@@ -300,11 +316,16 @@ def _signal_local(robot: str, module: str, sig: signal.Signals) -> int:
     return pids[0]
 
 
-def request_stop(bus: object, robot: str, module: str) -> None:
-    """Ask a module to stop, wherever it runs: a control message its own loop honours."""
+def send_control(bus: object, robot: str, module: str, cmd: str) -> None:
+    """A control message (kill, reset) to a module, wherever it runs: its own process honours it."""
     from ..bus.messages import Header, Signal, encode
 
-    bus.put(keys.control(robot, module, "kill"), encode(Signal(0.0), Header("cli", 0, time.time())))  # type: ignore[attr-defined]
+    bus.put(keys.control(robot, module, cmd), encode(Signal(0.0), Header("cli", 0, time.time())))  # type: ignore[attr-defined]
+
+
+def request_stop(bus: object, robot: str, module: str) -> None:
+    """Ask a module to stop, wherever it runs."""
+    send_control(bus, robot, module, "kill")
 
 
 @errors
@@ -367,11 +388,9 @@ def reset(
     listen: Listen = None,
 ) -> None:
     """Pulse a module's reset input: back to its initial state (the paper's reset)."""
-    from ..bus.messages import Header, Signal, encode
-
     bus = _client(zenoh_config, mode, connect, listen)
     try:
-        bus.put(keys.control(robot, module, "reset"), encode(Signal(0.0), Header("cli", 0, time.time())))
+        send_control(bus, robot, module, "reset")
         typer.echo(f"reset {module}")
     finally:
         bus.close()
