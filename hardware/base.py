@@ -8,8 +8,11 @@ from __future__ import annotations
 
 import math
 from abc import ABC, abstractmethod
+from collections.abc import Mapping
 from dataclasses import dataclass, field
+from typing import Any
 
+from ..errors import ConfigError
 from ..sim.readings import Readings
 
 __all__ = ["Limits", "MotorBase", "Readings"]
@@ -80,6 +83,11 @@ class MotorBase(ABC):
     @abstractmethod
     def poll(self, dt: float) -> Readings | None:
         """Advance by ``dt`` seconds (a simulator) or collect what arrived (a device)."""
+
+    @classmethod
+    def from_config(cls, cfg: Mapping[str, Any], source: str) -> MotorBase:
+        """Build from a hardware file's table for this backend (with command-line values over it)."""
+        raise ConfigError(f"the {cls.__name__} backend is not configured from a hardware file", file=source)
 
     def reset(self) -> None:  # noqa: B027 - optional hook
         """The adapter's reset input: re-arm a base that stopped itself after a fault."""

@@ -164,7 +164,7 @@ def run_adapter(c: Common, a: AdapterOptions) -> int:
         from .hardware.options import backend_table
 
         table, source = backend_table(a.hw_config, a.backend, a.hw)
-        base = cls.from_config(table, source)  # type: ignore[attr-defined]
+        base = cls.from_config(table, source)
     ad = Adapter(
         c.settings(),
         c.robot,

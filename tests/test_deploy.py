@@ -39,7 +39,7 @@ def test_the_example_hardware_file_is_valid(backend: str) -> None:
     from subsume.hardware.options import backend_table
 
     table, source = backend_table(str(DEPLOY / "hardware.toml"), backend, {})
-    base = backend_class(backend).from_config(table, source)  # type: ignore[attr-defined]
+    base = backend_class(backend).from_config(table, source)
     try:
         assert base.fault  # no device here: a fault to show, not an exception
     finally:
