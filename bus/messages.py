@@ -33,9 +33,10 @@ _MAX_STR = 256
 _MAX_SEQ = 4096
 
 
-@dataclass(frozen=True, slots=True)
-class Header:
-    """Who sent a message, its place in the sender's sequence, and when (bus clock)."""
+class Header(typing.NamedTuple):
+    """Who sent a message, its place in the sender's sequence, and when (bus clock).
+
+    A named tuple, not a frozen dataclass: every message builds one, and this is 3x cheaper to make."""
 
     src: str
     seq: int
@@ -81,7 +82,15 @@ def _check_floats(lo: float, hi: float) -> Validator:
             raise MessageError(f"expected a list, got {type(v).__name__}")
         if len(v) > _MAX_SEQ:
             raise MessageError(f"list of {len(v)} items (max {_MAX_SEQ})")
-        for x in v:
+        # the fast path, in C loops: all floats, a finite sum (no NaN, no inf), within [lo, hi]
+        if v and set(map(type, v)) == _FLOAT_ONLY:
+            try:
+                total = math.fsum(v)
+            except (OverflowError, ValueError):
+                total = math.nan
+            if total - total == 0.0 and lo <= min(v) and max(v) <= hi:
+                return tuple(v)
+        for x in v:  # the slow path finds the culprit (and lets ints through)
             if type(x) is not float or not (lo <= x <= hi and x - x == 0.0):
                 if type(x) is int and lo <= x <= hi:
                     continue
@@ -89,6 +98,9 @@ def _check_floats(lo: float, hi: float) -> Validator:
         return tuple(map(float, v))
 
     return check
+
+
+_FLOAT_ONLY = {float}
 
 
 def _check_int(lo: float, hi: float) -> Validator:
@@ -404,7 +416,7 @@ def decode(payload: bytes | bytearray | memoryview) -> tuple[Header, Message]:
         raise MessageError(f"{kind}: expected {len(cls._validators)} fields, got {len(fields)}")
     try:
         header = Header(_check_src(data[1]), _check_hseq(data[2]), _check_stamp(data[3]), _check_boot(data[4]))
-        values = [check(v) for check, v in zip(cls._validators, fields, strict=True)]
+        values = [check(v) for check, v in zip(cls._validators, fields)]  # noqa: B905 - lengths checked above
     except MessageError as err:
         raise MessageError(f"{kind}: {err}") from None
     return header, cls(*values)
