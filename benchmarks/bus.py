@@ -1,7 +1,7 @@
 """Bus benchmark: one message through a chain of 5 module processes, against raw Zenoh over the same
 5 hops in the same run; idle RSS per module process; time for 16 module processes to come up.
 
-    python benchmarks/bus.py [--mode peer|client|both] [--rate 200] [--n 1000]
+    python benchmarks/bus.py [--mode peer|client|both] [--rate 200] [--n 1000] [--breakdown]
 
 Blocks of subsume and raw messages alternate, so both see the same machine load.
 """
@@ -83,23 +83,27 @@ def run_blocks(probes: dict[str, Probe], n: int, rate: float, block: int = 50) -
     time.sleep(0.2)  # let the tail of the last block arrive (a measurement window, not a sync)
 
 
-def measure(mode: str, rate: float, n: int, tmp: Path) -> tuple[list[float], list[float]]:
+def measure(mode: str, rate: float, n: int, tmp: Path, breakdown: bool = False) -> dict[str, list[float]]:
+    """Latencies of the subsume chain, the raw chain and (``breakdown``) raw relays doing a module's work."""
     with bus_with_router(mode) as (kids, bus, _ep):
         system = chain_system(HOPS, tmp)
         for i in range(1, HOPS + 1):
             kids.procs_("node", f"r{i}", "--system", str(system), "--clock", "wall")
-        raw = [f"bench/raw/{i}" for i in range(HOPS + 1)]
-        for i in range(HOPS):
-            kids.start([sys.executable, str(Path(__file__).parent / "raw_relay.py"), raw[i], raw[i + 1]])
+        probes = {"subsume": Probe(bus, keys.out("robot", "robot", "sonar"), keys.out("robot", f"r{HOPS}", "sonar"))}
+        for name in ("raw", "work") if breakdown else ("raw",):
+            chain = [f"bench/{name}/{i}" for i in range(HOPS + 1)]
+            kids.env["RAW_RELAY_WORK"] = "1" if name == "work" else ""
+            for i in range(HOPS):
+                kids.start([sys.executable, str(Path(__file__).parent / "raw_relay.py"), chain[i], chain[i + 1]])
+            probes[name] = Probe(bus, chain[0], chain[-1])
+        kids.env["RAW_RELAY_WORK"] = ""
         wait_tokens(bus, keys.alive("robot"), HOPS)
         time.sleep(1.0)  # let gossip finish forming the peer links before timing (warm-up)
-        sub = Probe(bus, keys.out("robot", "robot", "sonar"), keys.out("robot", f"r{HOPS}", "sonar"))
-        rawp = Probe(bus, raw[0], raw[-1])
-        run_blocks({"warm-s": sub, "warm-r": rawp}, 100, rate)
-        sub.lat.clear()
-        rawp.lat.clear()
-        run_blocks({"subsume": sub, "raw": rawp}, n, rate)
-        return sub.lat, rawp.lat
+        run_blocks(probes, 100, rate)
+        for p in probes.values():
+            p.lat.clear()
+        run_blocks(probes, n, rate)
+        return {name: p.lat for name, p in probes.items()}
 
 
 def startup(mode: str, tmp: Path) -> tuple[float, list[float]]:
@@ -159,6 +163,7 @@ def main() -> None:
     ap.add_argument("--mode", default="both", choices=["peer", "client", "both"])
     ap.add_argument("--rate", type=float, default=200.0)
     ap.add_argument("--n", type=int, default=1000)
+    ap.add_argument("--breakdown", action="store_true", help="also raw relays doing a module's per-message work")
     args = ap.parse_args()
     modes = ["peer", "client"] if args.mode == "both" else [args.mode]
     with tempfile.TemporaryDirectory() as d:
@@ -167,9 +172,12 @@ def main() -> None:
         for mode in modes:
             for rate in (args.rate, 20.0):
                 n = args.n if rate == args.rate else max(100, args.n // 5)
-                s, r = measure(mode, rate, n, tmp)
+                lat = measure(mode, rate, n, tmp, args.breakdown)
+                s, r = lat["subsume"], lat["raw"]
                 print(line(f"raw zenoh, {HOPS} hops, {mode}, {rate:g} Hz", r))
                 print(line(f"subsume, {HOPS} module processes, {mode}, {rate:g} Hz", s, r))
+                if "work" in lat:
+                    print(line("  raw relays doing a module's work, no process", lat["work"], r))
                 if rate == args.rate:
                     series[f"subsume {mode}"] = s
                     series[f"raw {mode}"] = r

@@ -26,6 +26,26 @@ def main() -> None:
         def relay(sample: zenoh.Sample) -> None:
             h, m = decode(sample.payload.to_bytes())
             pub.put(encode(m, h))
+    elif os.environ.get("RAW_RELAY_WORK"):  # ... + a module's per-message work, without its process around it
+        import time
+
+        from benchmarks.relay import Relay
+        from subsume.bus.mediation import SeqFilter
+        from subsume.bus.messages import Header, Sonar, decode, encode
+        from subsume.nodes.module import Ports, Slot
+
+        module, ports, seq, out = Relay(), Ports(Relay.inputs), SeqFilter(), [0]
+
+        def relay(sample: zenoh.Sample) -> None:
+            str(sample.key_expr)
+            h, m = decode(sample.payload.to_bytes())
+            if not isinstance(m, Sonar) or not seq.accept(h):
+                return
+            ports.put("sonar", Slot(m, h, time.time()))
+            ports.begin_step({"sonar"})
+            for msg in module.step(ports, time.time()).values():
+                out[0] += 1
+                pub.put(encode(msg, Header("relay", out[0], time.time(), 1)))
     else:
 
         def relay(sample: zenoh.Sample) -> None:
