@@ -20,7 +20,7 @@ import logging
 import math
 import struct
 import time
-from collections.abc import Callable, Iterable, Mapping
+from collections.abc import Iterable, Mapping
 from dataclasses import dataclass
 from typing import Any
 
@@ -176,11 +176,9 @@ class Create2Base(MotorBase):
         mode: str = "safe",
         limits: Limits | None = None,
         silence: float = 0.5,
-        opener: Callable[..., Any] = serial.Serial,
     ) -> None:
         super().__init__(limits or Limits(0.5, 4.0))
         self.port, self.baud, self.mode, self.silence = port, baud, mode, silence
-        self._open_port = opener
         self._ser: Any = None
         self.parser = StreamParser(STREAMED)
         self.odo = DiffDrive(WHEEL_BASE)
@@ -199,7 +197,8 @@ class Create2Base(MotorBase):
 
     def _connect(self, now: float) -> None:
         try:
-            self._ser = self._open_port(self.port, self.baud, timeout=0, write_timeout=0.1)
+            # a device path, or a pyserial URL such as socket://robot:4001 (a serial server on the robot)
+            self._ser = serial.serial_for_url(self.port, self.baud, timeout=0, write_timeout=0.1)
             self._write(bytes([START, MODE_OPCODE[self.mode]]) + drive_direct(0, 0) + stream(STREAMED))
         except (serial.SerialException, OSError) as err:
             self._lost(f"cannot open {self.port}: {err}", now)

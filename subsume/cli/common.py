@@ -29,7 +29,11 @@ Listen = Annotated[list[str] | None, typer.Option("--listen", "-l", help="Zenoh 
 
 # the motor base (hardware/): each backend reads its table of --hw-config, with these over it
 DevicePort = Annotated[
-    str | None, typer.Option("--port", help="create2: serial device (/dev/ttyUSB0); odrive+socketcand: TCP port.")
+    str | None,
+    typer.Option(
+        "--port",
+        help="create2: serial device or pyserial URL (/dev/ttyUSB0, socket://host:4001); odrive+socketcand: TCP port.",
+    ),
 ]
 CanInterface = Annotated[
     str | None, typer.Option("--can-interface", help="odrive: python-can interface (socketcan, socketcand, ...).")
