@@ -84,19 +84,21 @@ def run_blocks(probes: dict[str, Probe], n: int, rate: float, block: int = 50) -
 
 
 def measure(mode: str, rate: float, n: int, tmp: Path, breakdown: bool = False) -> dict[str, list[float]]:
-    """Latencies of the subsume chain, the raw chain and (``breakdown``) raw relays doing a module's work."""
+    """Latencies of the subsume chain and the raw chain; with ``breakdown`` also raw relays that only decode
+    and encode with subsume's codec, and raw relays that do a module's whole per-message work."""
     with bus_with_router(mode) as (kids, bus, _ep):
         system = chain_system(HOPS, tmp)
         for i in range(1, HOPS + 1):
             kids.procs_("node", f"r{i}", "--system", str(system), "--clock", "wall")
         probes = {"subsume": Probe(bus, keys.out("robot", "robot", "sonar"), keys.out("robot", f"r{HOPS}", "sonar"))}
-        for name in ("raw", "work") if breakdown else ("raw",):
+        for name in ("raw", "codec", "work") if breakdown else ("raw",):
             chain = [f"bench/{name}/{i}" for i in range(HOPS + 1)]
+            kids.env["RAW_RELAY_CODEC"] = "1" if name == "codec" else ""
             kids.env["RAW_RELAY_WORK"] = "1" if name == "work" else ""
             for i in range(HOPS):
                 kids.start([sys.executable, str(Path(__file__).parent / "raw_relay.py"), chain[i], chain[i + 1]])
             probes[name] = Probe(bus, chain[0], chain[-1])
-        kids.env["RAW_RELAY_WORK"] = ""
+        kids.env["RAW_RELAY_CODEC"] = kids.env["RAW_RELAY_WORK"] = ""
         wait_tokens(bus, keys.alive("robot"), HOPS)
         time.sleep(1.0)  # let gossip finish forming the peer links before timing (warm-up)
         run_blocks(probes, 100, rate)
@@ -177,6 +179,7 @@ def main() -> None:
                 print(line(f"raw zenoh, {HOPS} hops, {mode}, {rate:g} Hz", r))
                 print(line(f"subsume, {HOPS} module processes, {mode}, {rate:g} Hz", s, r))
                 if "work" in lat:
+                    print(line("  raw relays that decode and encode", lat["codec"], r))
                     print(line("  raw relays doing a module's work, no process", lat["work"], r))
                 if rate == args.rate:
                     series[f"subsume {mode}"] = s
