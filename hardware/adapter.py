@@ -104,6 +104,8 @@ class Adapter(BusProcess):
             self.counters["in"] += 1
             with self._lock:
                 self._cmd[port] = (msg.v, msg.w, self.now())
+            if not self.base.simulated:
+                self.wake.set()  # a device gets the command now, not at the loop's next tick
 
         return handler
 
@@ -224,8 +226,10 @@ class Adapter(BusProcess):
                 deadline = time.monotonic()
 
     def _run_device(self) -> None:
+        """Every ``period``, and at once when a motor command arrives: command, then collect readings."""
         period = 0.02
         while not self.stop.is_set():
+            self.wake.clear()  # before the work: a command arriving during it makes the wait below return
             if self._reset_base:
                 self._reset_base = False
                 self.base.reset()
@@ -234,7 +238,7 @@ class Adapter(BusProcess):
             if r is not None:
                 self._publish(r)
             self.service()
-            self.stop.wait(period)
+            self.wake.wait(period)
 
     def write_track(self) -> None:
         """Write the ground truth recorded so far (atomically: a crash never loses what was written)."""

@@ -227,6 +227,8 @@ def _parser() -> argparse.ArgumentParser:
     a.add_argument("--no-noise", dest="noise", action="store_false")
     a.add_argument("--hw-config")
     a.add_argument("--hw", action="append", default=[], help="a backend setting, KEY=VALUE")
+    for opt in ("--port", "--can-interface", "--channel"):  # the same as --hw port=..., as `subsume adapter` has
+        a.add_argument(opt)
     common(a)
     r = sub.add_parser("router")
     r.add_argument("--listen", "-l", action="append", default=[])
@@ -256,6 +258,9 @@ def main(argv: list[str] | None = None) -> int:
             args.hw_config,
             hw_settings(args.hw),
         )
+        for name in ("port", "can_interface", "channel"):
+            if getattr(args, name) is not None:
+                opts.hw[name] = getattr(args, name)
         return run_adapter(c, opts)
     except ConfigError as err:
         print(f"error: {err}", file=sys.stderr)

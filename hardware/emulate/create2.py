@@ -12,8 +12,10 @@ from __future__ import annotations
 import contextlib
 import math
 import random
+import select
 import threading
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, field
 
 import serial
@@ -70,6 +72,8 @@ class Create2Emulator(Device):
         self._corrupt = 0
         self._silent_until = 0.0
         self._ser: serial.Serial | None = None
+        #: called (on the emulator's thread) with every complete command received, e.g. to time it
+        self.on_command: Callable[[bytes], None] | None = None
 
     @property
     def path(self) -> str:
@@ -157,21 +161,34 @@ class Create2Emulator(Device):
                 self._ser.write(data)
 
     def _run(self) -> None:
-        next_t = time.monotonic()
-        last = next_t
+        """Integrate and stream every ``period``; take commands the moment they arrive."""
+        next_t = last = time.monotonic()
         while not self._stop.is_set():
             with self.lock:
                 now = time.monotonic()
-                self._read()
-                self._integrate(now - last)
+                self._integrate(now - last)  # at the speeds before this wake-up's commands
                 last = now
-                if self.s.streaming and now >= self._silent_until:
-                    self._send_frame()
-                if self._garbage:
-                    self._write(bytes(self.rnd.randrange(256) for _ in range(self._garbage)))
-                    self._garbage = 0
-            next_t += self.period
-            self._stop.wait(max(0.0, next_t - time.monotonic()))
+                self._read()
+                if now >= next_t:
+                    next_t = max(next_t + self.period, now)
+                    if self.s.streaming and now >= self._silent_until:
+                        self._send_frame()
+                    if self._garbage:
+                        self._write(bytes(self.rnd.randrange(256) for _ in range(self._garbage)))
+                        self._garbage = 0
+                ser = self._ser
+            self._wait_input(ser, next_t - time.monotonic())
+
+    def _wait_input(self, ser: serial.Serial | None, timeout: float) -> None:
+        if timeout <= 0:
+            return
+        try:
+            if ser is not None:
+                select.select([ser.fileno()], [], [], timeout)
+                return
+        except (OSError, ValueError, serial.SerialException):
+            pass  # unplugged meanwhile
+        self._stop.wait(timeout)
 
     def _read(self) -> None:
         if self._ser is None:
@@ -198,6 +215,8 @@ class Create2Emulator(Device):
             del buf[: 1 + n]
             self.s.commands.append(cmd)
             self._execute(cmd)
+            if self.on_command is not None:
+                self.on_command(cmd)
 
     def _execute(self, cmd: bytes) -> None:
         s, op = self.s, cmd[0]

@@ -16,7 +16,7 @@ import random
 import struct
 import threading
 import time
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -67,6 +67,8 @@ class ODriveEmulator(Device):
         self._silent_until = 0.0
         self._garbage = 0
         self.bus: can.BusABC | None = None
+        #: called (on the emulator's thread) with (node, cmd, data) of every frame for an axis
+        self.on_frame: Callable[[int, int, bytes], None] | None = None
 
     def _open(self) -> None:
         self.bus = can.Bus(**self.bus_kwargs)
@@ -162,6 +164,8 @@ class ODriveEmulator(Device):
             return
         cmd, data = msg.arbitration_id & 0x1F, bytes(msg.data)
         ax.received.append((cmd, data))
+        if self.on_frame is not None:
+            self.on_frame(ax.node, cmd, data)
         if cmd == cs.SET_AXIS_STATE and len(data) >= 4:
             want = struct.unpack_from("<I", data)[0]
             if want == cs.AXIS_CLOSED_LOOP and ax.error == 0:
