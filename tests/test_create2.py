@@ -197,3 +197,42 @@ def test_the_adapter_shows_the_fall_to_passive_and_subsume_reset_re_arms(emu: Cr
         assert wait_for_status(bus, "robot", lambda s: s.state == "stopped" and s.counters["oi_mode"] == 2)
     finally:
         bus.close()
+
+
+def test_the_emulator_command_takes_faults_on_stdin(tmp_path: Path) -> None:
+    import json
+    import os
+    import signal
+    import subprocess
+    import sys
+
+    link = tmp_path / "c2"
+    p = subprocess.Popen(
+        [sys.executable, "-m", "subsume", "emulate", "create2", "--link", str(link)],
+        stdin=subprocess.PIPE,
+        stdout=subprocess.PIPE,
+        text=True,
+        start_new_session=True,
+    )
+    try:
+        assert p.stdout is not None and p.stdin is not None
+        assert str(link) in p.stdout.readline()  # the banner names where to connect
+        b = Create2Base(str(link))
+        try:
+            assert pump(b, lambda: b.oi_mode == 2)
+            p.stdin.write("drop 1 0\nstate\n")
+            p.stdin.flush()
+            assert p.stdout.readline().strip() == "ok drop"
+            state = json.loads(p.stdout.readline())
+            assert state["mode"] == 1 and state["bumps"] == 0b1000  # Safe fell to Passive on the left wheel drop
+            p.stdin.write("nonsense\n")
+            p.stdin.flush()
+            assert p.stdout.readline().startswith("commands: bump, drop")
+        finally:
+            b.close()
+    finally:
+        os.killpg(p.pid, signal.SIGTERM)
+        p.wait(10)
+        for f in (p.stdin, p.stdout):
+            if f is not None:
+                f.close()

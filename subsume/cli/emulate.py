@@ -15,6 +15,7 @@ from typing import Annotated, Any
 
 import typer
 
+from ..hardware import backend_class
 from .common import errors
 
 app = typer.Typer(help="Device emulators: a Create 2 on a pty, ODrives on CAN, a CAN hub.", no_args_is_help=True)
@@ -53,6 +54,7 @@ def create2(
     link: Annotated[str, typer.Option("--link", help="Path of the serial port the backend opens.")] = "/tmp/create2",
 ) -> None:
     """An iRobot Create 2 on a pseudo-terminal: `subsume up level0 --backend create2 --port LINK`."""
+    backend_class("create2")  # a missing pyserial is an error that says what to install
     from ..hardware.emulate.create2 import Create2Emulator
 
     emu = Create2Emulator(link).start()
@@ -102,6 +104,7 @@ def odrive(
     firmware: Annotated[str, typer.Option("--firmware", help="Heartbeat layout: 0.5 or 0.6.")] = "0.6",
 ) -> None:
     """Two ODrive axes on CAN (CAN Simple): `subsume up level0 --backend odrive ...`."""
+    backend_class("odrive")  # a missing python-can is an error that says what to install
     from ..hardware.emulate.odrive import ODriveEmulator
 
     bus: dict[str, Any] = {"interface": can_interface, "channel": channel}
