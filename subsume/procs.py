@@ -128,9 +128,13 @@ class AdapterOptions:
     hw: dict[str, object] = field(default_factory=dict)  # backend settings from the command line
 
 
-def hw_settings(pairs: list[str]) -> dict[str, object]:
-    """``--hw KEY=VALUE`` options as a backend table (values are strings; the backend converts them)."""
-    out: dict[str, object] = {}
+def hw_settings(
+    pairs: list[str], *, port: str | None = None, can_interface: str | None = None, channel: str | None = None
+) -> dict[str, object]:
+    """The device options and ``--hw KEY=VALUE`` pairs (over them) as a backend table; values are strings,
+    the backend converts them."""
+    named = {"port": port, "can_interface": can_interface, "channel": channel}
+    out: dict[str, object] = {k: v for k, v in named.items() if v is not None}
     for pair in pairs:
         key, eq, value = pair.partition("=")
         if not eq or not key.strip():
@@ -256,11 +260,8 @@ def main(argv: list[str] | None = None) -> int:
             args.track,
             args.noise,
             args.hw_config,
-            hw_settings(args.hw),
+            hw_settings(args.hw, port=args.port, can_interface=args.can_interface, channel=args.channel),
         )
-        for name in ("port", "can_interface", "channel"):
-            if getattr(args, name) is not None:
-                opts.hw[name] = getattr(args, name)
         return run_adapter(c, opts)
     except ConfigError as err:
         print(f"error: {err}", file=sys.stderr)

@@ -49,7 +49,8 @@ HwSetting = Annotated[
 
 
 def hw_args(port: str | None, can_interface: str | None, channel: str | None, hw: list[str] | None) -> list[str]:
-    """The hardware options as ``--hw KEY=VALUE`` arguments of the adapter process."""
+    """The hardware options as ``--hw KEY=VALUE`` arguments of an adapter process that `up` starts
+    (which reads them with ``procs.hw_settings``)."""
     named = {"port": port, "can_interface": can_interface, "channel": channel}
     out = [f"{k}={v}" for k, v in named.items() if v is not None] + list(hw or [])
     return [a for pair in out for a in ("--hw", pair)]

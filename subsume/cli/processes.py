@@ -21,7 +21,6 @@ from .common import (
     Robot,
     ZenohConfig,
     errors,
-    hw_args,
 )
 
 Clock = Annotated[
@@ -106,10 +105,8 @@ def adapter(
 ) -> None:
     """Run the hardware adapter: the only process that touches the (simulated or real) base."""
     c = _common(system, robot, "auto", zenoh_config, mode, connect, listen)
-    pairs = hw_args(port, can_interface, channel, hw)[1::2]
-    a = procs.AdapterOptions(
-        backend, world, seed, speed, duration, watchdog, track, noise, hw_config, procs.hw_settings(pairs)
-    )
+    table = procs.hw_settings(hw or [], port=port, can_interface=can_interface, channel=channel)
+    a = procs.AdapterOptions(backend, world, seed, speed, duration, watchdog, track, noise, hw_config, table)
     raise typer.Exit(procs.run_adapter(c, a))
 
 
