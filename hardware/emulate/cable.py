@@ -16,7 +16,6 @@ import tty
 class PtyCable:
     def __init__(self, link: str | None = None) -> None:
         self.link = link
-        self._lock = threading.Lock()
         self._fds: list[int] = []
         self._thread: threading.Thread | None = None
         self._cut = threading.Event()
