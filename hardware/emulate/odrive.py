@@ -93,7 +93,7 @@ class ODriveEmulator(Device):
     def reboot(self, node: int | None = None) -> None:
         with self.lock:
             for n in [node] if node is not None else list(self.axes):
-                self.axes[n] = EmulatedAxis(n, received=self.axes[n].received)
+                self._reboot(n)
 
     def garbage(self, n: int) -> None:
         with self.lock:
@@ -184,9 +184,13 @@ class ODriveEmulator(Device):
             ax.error |= ERROR_ESTOP_REQUESTED
             ax.state, ax.vel = cs.AXIS_IDLE, 0.0
         elif cmd == cs.REBOOT:
-            self.axes[ax.node] = EmulatedAxis(ax.node, received=ax.received)
+            self._reboot(ax.node)
         elif cmd == cs.GET_ENCODER_ESTIMATES and (msg.is_remote_frame or not data):
             self._send_encoders(ax)
+
+    def _reboot(self, node: int) -> None:
+        """Back to the state at power-on (IDLE, no error, position 0); the log of frames received stays."""
+        self.axes[node] = EmulatedAxis(node, received=self.axes[node].received)
 
     def _integrate(self, dt: float) -> None:
         for ax in self.axes.values():
