@@ -27,7 +27,8 @@ from typing import Any
 import serial
 
 from .base import Limits, MotorBase, Readings
-from .odometry import Backoff, DiffDrive
+from .link import Backoff
+from .odometry import DiffDrive
 from .options import Options
 
 log = logging.getLogger("subsume.create2")
