@@ -10,8 +10,9 @@ import subprocess
 import sys
 import threading
 import time
-from collections.abc import Iterator, Sequence
+from collections.abc import Callable, Iterator, Sequence
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -87,6 +88,34 @@ def bus_with_router(mode: str = "peer") -> Iterator[tuple[Children, object, str]
     finally:
         bus.close()
         kids.close()
+
+
+class Recorder:
+    """Items stamped with the time they came, added from another thread (Zenoh's, an emulated device's);
+    the bench awaits the first that matches."""
+
+    def __init__(self) -> None:
+        self.items: list[tuple[Any, ...]] = []
+        self.cv = threading.Condition()
+
+    def add(self, *fields: Any) -> None:
+        with self.cv:
+            self.items.append((time.perf_counter(), *fields))
+            self.cv.notify_all()
+
+    def first(
+        self, pred: Callable[[tuple[Any, ...]], bool], since: int = 0, timeout: float = 10.0
+    ) -> tuple[Any, ...] | None:
+        """The first item from index ``since`` on for which ``pred`` holds, waiting up to ``timeout``."""
+        found: list[tuple[Any, ...]] = []
+
+        def look() -> bool:
+            found[:] = [x for x in self.items[since:] if pred(x)][:1]
+            return bool(found)
+
+        with self.cv:
+            self.cv.wait_for(look, timeout)
+        return found[0] if found else None
 
 
 def wait_tokens(bus: object, key: str, n: int, timeout: float = 30.0) -> float:

@@ -15,42 +15,17 @@ import math
 import struct
 import sys
 import tempfile
-import threading
 import time
 from collections.abc import Callable
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
-from benchmarks.common import RESULTS, bus_with_router, histogram, line, wait_tokens
+from benchmarks.common import RESULTS, Recorder, bus_with_router, histogram, line, wait_tokens
 from subsume.bus import keys
 from subsume.bus.messages import Header, Velocity, encode
 
 FWD = keys.out("robot", "forward", "forward")  # FORWARD's output, which level 0 wires to the robot
-
-
-class Arrivals:
-    """Values a device received, with the time; the bench awaits the one it sent."""
-
-    def __init__(self) -> None:
-        self.cv = threading.Condition()
-        self.items: list[tuple[float, float]] = []
-
-    def add(self, value: float) -> None:
-        with self.cv:
-            self.items.append((time.perf_counter(), value))
-            self.cv.notify_all()
-
-    def wait(self, want: float, after: float, tol: float, timeout: float = 1.0) -> float | None:
-        found: list[float] = []
-
-        def look() -> bool:
-            found[:] = [t for t, v in self.items if t >= after and abs(v - want) <= tol][:1]
-            return bool(found)
-
-        with self.cv:
-            self.cv.wait_for(look, timeout)
-        return found[0] if found else None
 
 
 def speeds(n: int) -> list[float]:
@@ -58,15 +33,16 @@ def speeds(n: int) -> list[float]:
 
 
 def time_commands(
-    send: Callable[[int, float], None], arrivals: Arrivals, expect: Callable[[float], float], n: int, tol: float
+    send: Callable[[int, float], None], arrivals: Recorder, expect: Callable[[float], float], n: int, tol: float
 ) -> list[float]:
     out = []
     for i, v in enumerate(speeds(n)):
         t0 = time.perf_counter()
         send(i, v)
-        t = arrivals.wait(expect(v), t0, tol)
-        if t is not None:
-            out.append(t - t0)
+        want = expect(v)
+        got = arrivals.first(lambda x, t0=t0, want=want: x[0] >= t0 and abs(x[1] - want) <= tol, timeout=1.0)
+        if got is not None:
+            out.append(got[0] - t0)
         time.sleep(max(0.0, 0.05 - (time.perf_counter() - t0)))  # 20 Hz pacing
     return out
 
@@ -84,14 +60,14 @@ def create2(n: int, tmp: Path) -> tuple[list[float], list[float]]:
     from subsume.hardware import create2 as oi
     from subsume.hardware.emulate.create2 import Create2Emulator
 
-    def hook(arrivals: Arrivals) -> Callable[[bytes], None]:
+    def hook(arrivals: Recorder) -> Callable[[bytes], None]:
         def on(cmd: bytes) -> None:
             if cmd[0] == oi.DRIVE_DIRECT:
                 arrivals.add(struct.unpack(">h", cmd[1:3])[0] / 1000.0)  # the right wheel, m/s
 
         return on
 
-    via_adapter, direct = Arrivals(), Arrivals()
+    via_adapter, direct = Recorder(), Recorder()
     robot = Create2Emulator(str(tmp / "create2")).start()
     other = Create2Emulator(str(tmp / "create2-direct")).start()
     robot.on_command, other.on_command = hook(via_adapter), hook(direct)
@@ -124,7 +100,7 @@ def odrive(n: int) -> tuple[list[float], list[float]]:
 
     hub = CanHub().start()
     kw = {"interface": "socketcand", "host": "127.0.0.1", "port": hub.port, "channel": "can0", "tcp_tune": True}
-    arrivals = Arrivals()
+    arrivals = Recorder()
     emu = ODriveEmulator(kw, (0, 1)).start()
 
     def on(node: int, cmd: int, data: bytes) -> None:

@@ -19,13 +19,12 @@ import os
 import signal
 import sys
 import tempfile
-import threading
 import time
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
-from benchmarks.common import RESULTS, bus_with_router, histogram, line, pct, wait_tokens
+from benchmarks.common import RESULTS, Recorder, bus_with_router, histogram, line, pct, wait_tokens
 from subsume.bus import keys
 from subsume.bus.messages import decode
 
@@ -50,30 +49,16 @@ T = {T}
 """
 
 
-class Tape:
-    """What arrives on a key: (wall time, src, v), appended by Zenoh's thread; waited on by the bench."""
+def tape(bus: object, key: str) -> Recorder:
+    """What arrives on a key, as (time, src, v)."""
+    rec = Recorder()
 
-    def __init__(self, bus: object, key: str) -> None:
-        self.items: list[tuple[float, str, float]] = []
-        self.cv = threading.Condition()
-        bus.subscribe(key, self)  # type: ignore[attr-defined]
-
-    def __call__(self, _k: str, p: bytes) -> None:
+    def on(_k: str, p: bytes) -> None:
         h, m = decode(p)
-        with self.cv:
-            self.items.append((time.perf_counter(), h.src, m.v))  # type: ignore[attr-defined]
-            self.cv.notify_all()
+        rec.add(h.src, m.v)  # type: ignore[attr-defined]
 
-    def wait(self, pred, since: int = 0, timeout: float = 10.0) -> tuple[float, str, float] | None:  # type: ignore[no-untyped-def]
-        with self.cv:
-            found: list[tuple[float, str, float]] = []
-
-            def look() -> bool:
-                found[:] = [x for x in self.items[since:] if pred(x)][:1]
-                return bool(found)
-
-            self.cv.wait_for(look, timeout)
-            return found[0] if found else None
+    bus.subscribe(key, on)  # type: ignore[attr-defined]
+    return rec
 
 
 def main() -> None:
@@ -86,8 +71,8 @@ def main() -> None:
         sysfile.write_text(SYSTEM)
         common = ["--system", str(sysfile)]
         with bus_with_router("peer") as (kids, bus, _):
-            wire = Tape(bus, keys.mediated("robot", "robot", "forward"))
-            motors = Tape(bus, keys.out("robot", "robot", "motors"))
+            wire = tape(bus, keys.mediated("robot", "robot", "forward"))
+            motors = tape(bus, keys.out("robot", "robot", "motors"))
             med = kids.procs_("mediator", *common)
             kids.procs_("adapter", *common, "--world", "jump", "--no-noise", "--watchdog", str(WATCHDOG))
             kids.procs_("node", "low", *common)
@@ -97,14 +82,14 @@ def main() -> None:
             for i in range(args.kills):
                 n = len(wire.items)
                 high = kids.procs_("node", "high", *common)
-                assert wire.wait(lambda x: x[1] == "high", n, 30), "the upper layer never took over"
+                assert wire.first(lambda x: x[1] == "high", n, 30), "the upper layer never took over"
                 time.sleep(0.2)  # let it hold the wire for a while, as a running layer does
                 n = len(wire.items)
                 t_kill = time.perf_counter()
                 os.killpg(high.pid, signal.SIGKILL)
                 high.wait()
                 last_high = max((t for t, src, _ in wire.items if src == "high"), default=t_kill)
-                got = wire.wait(lambda x, t_kill=t_kill: x[1] == "low" and x[0] > t_kill, n, 10)
+                got = wire.first(lambda x, t_kill=t_kill: x[1] == "low" and x[0] > t_kill, n, 10)
                 if got is None:
                     print(f"kill {i}: no reversion within 10 s")
                     continue
@@ -116,12 +101,12 @@ def main() -> None:
             restored: list[float] = []
             for i in range(args.mediator_kills):
                 n = len(motors.items)
-                assert motors.wait(lambda x: abs(x[2] - LOW) < 1e-9, n, 30), "the robot is not driving"
+                assert motors.first(lambda x: abs(x[2] - LOW) < 1e-9, n, 30), "the robot is not driving"
                 t_kill = time.perf_counter()
                 os.killpg(med.pid, signal.SIGKILL)
                 med.wait()
                 n = len(motors.items)
-                got = motors.wait(lambda x: x[2] == 0.0, n, 10)
+                got = motors.first(lambda x: x[2] == 0.0, n, 10)
                 if got is None:
                     print(f"mediator kill {i}: the motors did not stop within 10 s")
                     continue
@@ -130,7 +115,7 @@ def main() -> None:
                 t_restart = time.perf_counter()
                 n = len(wire.items)
                 med = kids.procs_("mediator", *common)
-                back = wire.wait(lambda x: True, n, 30)
+                back = wire.first(lambda x: True, n, 30)
                 if back is not None:
                     restored.append(back[0] - t_restart)
                 print(f"\rmediator kill {i + 1}/{args.mediator_kills}: motors at zero {to_zero[-1] * 1e3:6.1f} ms "
