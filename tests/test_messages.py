@@ -12,7 +12,18 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from subsume.bus.messages import KINDS, MAX_PAYLOAD, Force, Header, Message, Odometry, Sonar, decode, encode
+from subsume.bus.messages import (
+    KINDS,
+    MAX_PAYLOAD,
+    Force,
+    Header,
+    Message,
+    Odometry,
+    Sonar,
+    decode,
+    decode_checked,
+    encode,
+)
 from subsume.errors import MessageError
 
 
@@ -113,3 +124,84 @@ def test_oversize_payloads_are_dropped_before_decoding() -> None:
     with pytest.raises(MessageError, match="payload of"):
         decode(big)
     assert decode(encode(Force(1, 2), Header("a", 0, 0.0)))[1] == Force(1, 2)
+
+
+_AWKWARD = [math.nan, math.inf, -math.inf, True, False, None, 2**63, -1, 0, 1e300, -1e300, "", "x" * 257, [], {}]
+_awkward = st.one_of(
+    st.sampled_from(_AWKWARD),
+    st.integers(-(2**63), 2**64 - 1),  # all msgpack can carry
+    st.floats(),
+    st.floats(-200, 200),
+    st.text(max_size=3),
+    st.text(min_size=250, max_size=260),
+)
+
+
+@st.composite
+def _near_valid(draw: st.DrawFn, kind: str) -> list[object]:
+    """The wire array of a valid ``kind`` message with up to two items (or items of a list field) made
+    awkward: a wrong type, NaN, out of range, an int where a float belongs, too long a string."""
+    wire: list[object] = msgpack.unpackb(encode(draw(message_strategy(KINDS[kind])), draw(headers)), raw=False)
+    for _ in range(draw(st.integers(0, 2))):
+        i = draw(st.integers(1, len(wire) - 1))
+        item = wire[i]
+        if isinstance(item, list) and item and draw(st.booleans()):
+            item[draw(st.integers(0, len(item) - 1))] = draw(_awkward)
+        elif isinstance(item, float) and draw(st.booleans()):
+            wire[i] = int(item) if abs(item) < 2**62 else item  # an int where a float belongs: converted
+        else:
+            wire[i] = draw(_awkward)
+    if draw(st.integers(0, 9)) == 0:
+        wire = wire[: draw(st.integers(0, len(wire)))] + draw(st.lists(_awkward, max_size=2))
+    return wire
+
+
+def _example(cls: type[Message]) -> Message:
+    """A valid message of ``cls`` with every number inside its range."""
+    hints = typing.get_type_hints(cls)
+
+    def value(tp: object, lo: float, hi: float) -> object:
+        mid = min(max(0.5, lo), hi)
+        origin, args = typing.get_origin(tp), typing.get_args(tp)
+        if origin is tuple:
+            return (value(args[0], lo, hi), value(args[0], lo, hi))
+        if origin is dict:
+            return {"k": 1.0}
+        return {float: mid, int: int(mid), bool: True, str: "s"}.get(tp, 1.5)  # type: ignore[call-overload]
+
+    fields = dataclasses.fields(cls)  # type: ignore[arg-type]
+    return cls(*(value(hints[f.name], *f.metadata.get("range", (-math.inf, math.inf))) for f in fields))
+
+
+def _assert_agree(wire: list[object]) -> None:
+    payload = msgpack.packb(wire, use_bin_type=True)
+    try:
+        want = decode_checked(msgpack.unpackb(payload, raw=False))
+    except MessageError:
+        with pytest.raises(MessageError):
+            decode(payload)
+        return
+    got = decode(payload)
+    assert got == want
+    assert [type(getattr(got[1], f)) for f in got[1]._fields] == [type(getattr(want[1], f)) for f in want[1]._fields]
+
+
+@pytest.mark.parametrize("kind", sorted(KINDS))
+@settings(max_examples=200, deadline=None)
+@given(data=st.data())
+def test_the_generated_decoder_agrees_with_the_generic_validators(kind: str, data: st.DataObject) -> None:
+    _assert_agree(data.draw(_near_valid(kind)))
+
+
+@pytest.mark.parametrize("kind", sorted(KINDS))
+def test_the_generated_decoder_agrees_on_every_item_made_awkward(kind: str) -> None:
+    """Every header and field item, and the first item of a list field, replaced by each awkward value."""
+    base = msgpack.unpackb(encode(_example(KINDS[kind]), Header("a", 1, 2.0, 3)), raw=False)
+    for i in range(1, len(base)):
+        for bad in _AWKWARD:
+            wire = list(base)
+            wire[i] = bad
+            _assert_agree(wire)
+            if isinstance(base[i], list):
+                wire[i] = [bad, *base[i][1:]]
+                _assert_agree(wire)
