@@ -113,9 +113,11 @@ class Bus:
     def subscribe(self, key: str, handler: RawHandler) -> Any:
         """Call ``handler(key, payload)`` on Zenoh's thread for every sample on ``key``."""
 
+        exact = "*" not in key  # then every sample's key is this one: no need to convert each (~8 µs cold)
+
         def on_sample(sample: zenoh.Sample) -> None:
             try:
-                handler(str(sample.key_expr), sample.payload.to_bytes())
+                handler(key if exact else str(sample.key_expr), sample.payload.to_bytes())
             except Exception as err:  # never raise into Zenoh's thread
                 self.callback_errors += 1
                 _ratelog.warning(f"cb:{key}", "handler for %s failed: %r", key, err)
