@@ -73,9 +73,9 @@ class BusClock:
         self.ready.set()
 
     def now(self) -> float:
+        if self._sim_t is None:  # wall time (so far): nothing to guard
+            return time.monotonic() + self._offset
         with self._lock:
-            if self._sim_t is None:
-                return time.monotonic() + self._offset
             dt = min(time.monotonic() - self._sim_mono, MAX_EXTRAPOLATION)
             t = max(self._sim_t + dt * self._speed, self._last)
             self._last = t

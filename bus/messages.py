@@ -193,8 +193,9 @@ class Message:
     kind: ClassVar[str] = ""
     _validators: ClassVar[tuple[Validator, ...]] = ()
     _fields: ClassVar[tuple[str, ...]] = ()
-    #: ``msg._wire(header)``: the wire array of a message and its header (a method generated per kind).
-    _wire: ClassVar[Callable[[Message, Header], list[Any]]]
+    #: ``msg._wire(src, seq, stamp, boot)``: the wire array of a message and its header (a method
+    #: generated per kind).
+    _wire: ClassVar[Callable[..., list[Any]]]
 
     def values(self) -> list[Any]:
         return [getattr(self, f) for f in self._fields]
@@ -237,9 +238,9 @@ def message(kind: str) -> Callable[[type[M]], type[M]]:
 _FAST: dict[str, Callable[[list[Any]], tuple[Header, Message] | None]] = {}
 
 
-def _generate_wire(cls: type[Message]) -> Callable[[Message, Header], list[Any]]:
+def _generate_wire(cls: type[Message]) -> Callable[..., list[Any]]:
     getters = "".join(f", m.{f}" for f in cls._fields)
-    src = f"def wire(m, h):\n    return [{cls.kind!r}, h[0], h[1], h[2], h[3]{getters}]\n"
+    src = f"def wire(m, src, seq, stamp, boot):\n    return [{cls.kind!r}, src, seq, stamp, boot{getters}]\n"
     ns: dict[str, Any] = {}
     exec(src, ns)  # source built here from field names, as dataclasses does
     return ns["wire"]
@@ -480,16 +481,29 @@ class Wires(Message):
 # ---------------------------------------------------------------------------------------------
 
 
+_unpackb = msgpack.unpackb
 _packer = msgpack.Packer(use_bin_type=True)  # one, reused: packb makes (and frees) a packer per call
 _packer_lock = threading.Lock()  # a Packer is not thread-safe; Zenoh threads and the loop all encode
 
 
 def encode(msg: Message, header: Header) -> bytes:
-    """Serialise a message with its header."""
-    data = msg._wire(header)
+    """Serialise a message with its header (from any thread)."""
+    data = msg._wire(*header)
     with _packer_lock:
         out: bytes = _packer.pack(data)
     return out
+
+
+class Encoder:
+    """Serialises messages with a packer of its own, for one thread or for callers that already hold
+    one lock (a module's step): that saves :func:`encode`'s lock, 3 µs per message with cold caches."""
+
+    def __init__(self) -> None:
+        self._pack = msgpack.Packer(use_bin_type=True).pack
+
+    def __call__(self, msg: Message, src: str, seq: int, stamp: float, boot: int) -> bytes:
+        out: bytes = self._pack(msg._wire(src, seq, stamp, boot))
+        return out
 
 
 _check_src = _check_str
@@ -503,7 +517,7 @@ def decode(payload: bytes | bytearray | memoryview) -> tuple[Header, Message]:
     if len(payload) > MAX_PAYLOAD:
         raise MessageError(f"payload of {len(payload)} bytes (max {MAX_PAYLOAD})")
     try:
-        data = msgpack.unpackb(payload, raw=False, strict_map_key=True, use_list=True)
+        data = _unpackb(payload)  # msgpack >= 1.0 defaults: raw=False, strict_map_key=True, use_list=True
     except Exception as err:  # msgpack raises several unrelated types on garbage
         raise MessageError(f"not msgpack: {err}") from err
     if type(data) is list and data and type(data[0]) is str:

@@ -1,11 +1,15 @@
 """Runs one behaviour module as one OS process.
 
 A message is filed into its port's single-slot register (the paper's "input ports hold the latest
-message"; one overwritten before a step saw it is counted, never queued) and the module is stepped at
-once, on the Zenoh thread that delivered it, under the module's lock: no thread hop on the reflex path
-(a hop to the main loop cost ~0.2 ms per module, measured). The main loop steps the module when its
-timer falls due on the bus clock, and sends the heartbeat — unless a step has been running for too
-long, so a module whose step hangs goes stale even though Zenoh's threads keep its session alive.
+message") and the module is stepped at once, on the Zenoh thread that delivered it, under the step
+lock: no thread hop on the reflex path (a hop to the main loop cost ~0.2 ms per module, measured). The
+main loop steps the module when its timer falls due on the bus clock, and sends the heartbeat — unless
+a step has been running for too long, so a module whose step hangs goes stale even though Zenoh's
+threads keep its session alive. Until a simulator's clock has ticked, messages wait in their
+registers (one overwritten unseen is counted) and no step runs.
+
+This is the per-message path of every module, run with cold caches after the process slept: it is
+kept to few calls (measured: each one costs a microsecond or more there).
 """
 
 from __future__ import annotations
@@ -22,13 +26,24 @@ from ..nodes.module import Module, Ports, Slot
 from . import keys
 from .config import BusSettings
 from .mediation import SeqFilter
-from .messages import Message, Signal, decode
+from .messages import Encoder, Message, Signal, decode
 from .process import STALE_AFTER, BusProcess
+from .session import Publisher
 
 log = logging.getLogger("subsume.runner")
 
 #: Given a system (file or name), this module's routes (port -> key) and reset-wire keys in it.
 RoutesFor = Callable[[str], tuple[dict[str, str], list[str]]]
+
+
+class _Output:
+    """One output port: its publisher and the sequence number of its next message."""
+
+    __slots__ = ("pub", "seq")
+
+    def __init__(self, pub: Publisher) -> None:
+        self.pub = pub
+        self.seq = 0
 
 
 class ModuleRunner(BusProcess):
@@ -49,16 +64,16 @@ class ModuleRunner(BusProcess):
         self.module = module
         self.node = node or type(module).__name__.lower()
         self.ports = Ports(type(module).inputs)
-        self._lock = threading.Lock()  # guards the pending registers
-        self._step_lock = threading.Lock()  # one step at a time
+        self._step_lock = threading.Lock()  # one step at a time; guards the registers and _unseen
         self._stepping_since: float | None = None
-        self._pending: dict[str, Slot] = {}
-        self._reset_requested = False
+        self._unseen: set[str] = set()  # ports written since the last step
+        self._reset_requested = False  # set from any thread, taken by the next step
         self._inhibited_until = -math.inf
         self._next_timer: float | None = None
         self._epoch = -1
         self.counters.update({"overwritten": 0, "inhibited": 0, "steps": 0, "resets": 0, "errors": 0})
-        self._out_keys = {p: keys.out(robot, name, p) for p in type(module).outputs}
+        self._outs = {p: _Output(self.bus.publisher(keys.out(robot, name, p))) for p in type(module).outputs}
+        self._encode = Encoder()  # used under the step lock only
         self._subs: dict[tuple[str, str], Any] = {}  # (port or "reset", key) -> subscriber
         self._route(routes, reset_keys)
 
@@ -83,23 +98,29 @@ class ModuleRunner(BusProcess):
     def _make_handler(self, port: str):  # type: ignore[no-untyped-def]
         kind = type(self.module).inputs[port]
         seq = SeqFilter()
+        counters, unseen, ports, clock = self.counters, self._unseen, self.ports, self.clock
 
         def handler(_key: str, payload: bytes) -> None:
             got = self.receive(port, payload, kind, seq)
             if got is None:
                 return
-            header, msg = got
-            with self._lock:
-                if port in self._pending:
-                    self.counters["overwritten"] += 1
-                self._pending[port] = Slot(msg, header, self.clock.now())
-                self.counters["in"] += 1
-            self.step_now()
+            with self._step_lock:
+                self._stepping_since = time.monotonic()
+                try:
+                    if port in unseen:
+                        counters["overwritten"] += 1
+                    now = clock.now()
+                    ports.put(port, Slot(got[1], got[0], now))
+                    unseen.add(port)
+                    counters["in"] += 1
+                    self.step_once(now)
+                finally:
+                    self._stepping_since = None
 
         return handler
 
     def step_now(self) -> None:
-        """Step at once with whatever is pending (from a Zenoh thread, or the loop)."""
+        """Step at once (a reset arrived): from a Zenoh thread."""
         with self._step_lock:
             self._stepping_since = time.monotonic()
             try:
@@ -117,14 +138,12 @@ class ModuleRunner(BusProcess):
         except MessageError as err:
             self.drop("reset", err)
             return
-        with self._lock:
-            self._reset_requested = True
+        self._reset_requested = True
         self.step_now()
 
     def control(self, cmd: str, msg: Message) -> None:
         if cmd == "reset":
-            with self._lock:
-                self._reset_requested = True
+            self._reset_requested = True
         elif cmd == "inhibit" and isinstance(msg, Signal):
             T = msg.value if msg.value > 0 else 1.0
             self._inhibited_until = max(self._inhibited_until, self.clock.now() + T)
@@ -136,23 +155,23 @@ class ModuleRunner(BusProcess):
             return f"inhibited:{self.module.state}"
         return self.module.state
 
-    def step_once(self) -> float | None:
-        """One pass of the loop; returns the wall timeout until the next timer step."""
-        if not self.clock.ready.is_set():
+    def step_once(self, now: float | None = None) -> float | None:
+        """One pass of the loop, under the step lock, at bus time ``now`` (default: the clock's);
+        returns the wall timeout until the next timer step."""
+        clock = self.clock
+        if not clock.ready.is_set():
             return None
-        now = self.clock.now()
-        with self._lock:
-            pending, self._pending = self._pending, {}
-            reset, self._reset_requested = self._reset_requested, False
-        if self._epoch != self.clock.epoch:  # wall -> sim switch: re-arm timers on the new clock
-            self._epoch = self.clock.epoch
+        if now is None:
+            now = clock.now()
+        if self._epoch != clock.epoch:  # wall -> sim switch: re-arm timers on the new clock
+            self._epoch = clock.epoch
             self._next_timer = None
             self._inhibited_until = -math.inf
-        if reset:
+        reset = self._reset_requested
+        if reset:  # a request made while this runs is merged into this reset, or taken by the next step
+            self._reset_requested = False
             self.module.reset()
             self.counters["resets"] += 1
-        for port, slot in pending.items():
-            self.ports.put(port, slot)
         period = self.module.period
         due = False
         if period is not None:
@@ -162,8 +181,9 @@ class ModuleRunner(BusProcess):
             elif now >= self._next_timer:
                 due = True
                 self._next_timer = max(self._next_timer + period, now)
-        if pending or due or reset:
-            self.ports.begin_step(set(pending))
+        if self._unseen or due or reset:
+            self.ports.begin_step(frozenset(self._unseen))
+            self._unseen.clear()
             try:
                 outputs = self.module.step(self.ports, now)
             except Exception as err:  # a faulty module must not take its process down
@@ -176,15 +196,17 @@ class ModuleRunner(BusProcess):
                     self.counters["inhibited"] += len(outputs)
                 else:
                     for port, msg in outputs.items():
-                        key = self._out_keys.get(port)
-                        if key is None:
+                        out = self._outs.get(port)
+                        if out is None:
                             self.counters["errors"] += 1
                             self.ratelog.warning(f"port:{port}", "%s: undeclared output %r", self.name, port)
                             continue
-                        self.publish(key, port, msg, now)
+                        out.pub.put(self._encode(msg, self.name, out.seq, now, self.boot))
+                        out.seq += 1
+                        self.counters["out"] += 1
         if self._next_timer is None:
             return None
-        return self.clock.wall(self._next_timer - self.clock.now())
+        return clock.wall(self._next_timer - clock.now())
 
     def _timer_step(self) -> float | None:
         with self._step_lock:

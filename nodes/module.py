@@ -45,8 +45,12 @@ class Ports:
         if port not in self._declared:
             raise PortError(f"port {port!r} is not declared; inputs are {sorted(self._declared)}")
 
+    # put, get and new run on every message: the declared check is inlined, and a present slot was
+    # checked when it was put
+
     def put(self, port: str, slot: Slot) -> None:
-        self._check(port)
+        if port not in self._declared:
+            self._check(port)
         self._slots[port] = slot
 
     def begin_step(self, new: set[str] | frozenset[str]) -> None:
@@ -54,18 +58,21 @@ class Ports:
 
     def get(self, port: str, kind: type[M]) -> M | None:
         """The latest message on ``port`` (None until one arrives)."""
-        self._check(port)
         slot = self._slots.get(port)
         if slot is None:
+            self._check(port)
             return None
-        if not isinstance(slot.msg, kind):
-            raise PortError(f"port {port!r} holds {slot.msg.kind}, not {kind.kind}")
-        return slot.msg
+        msg = slot.msg
+        if not isinstance(msg, kind):
+            raise PortError(f"port {port!r} holds {msg.kind}, not {kind.kind}")
+        return msg
 
     def new(self, port: str) -> bool:
         """Whether ``port`` received a message since the previous step."""
+        if port in self._new:
+            return True
         self._check(port)
-        return port in self._new
+        return False
 
     def age(self, port: str, now: float) -> float:
         """Bus seconds since ``port`` last received a message (inf if never)."""
