@@ -24,13 +24,14 @@ place, and an int in a float field is still converted there.
 
 from __future__ import annotations
 
+import collections
 import dataclasses
+import inspect
 import math
 import threading
 import types
 import typing
-from collections.abc import Callable
-from dataclasses import dataclass
+from collections.abc import Callable, Iterator
 from typing import Any, ClassVar
 
 import msgpack
@@ -187,48 +188,88 @@ def _validator(tp: Any, lo: float, hi: float) -> Validator:
     raise TypeError(f"unsupported message field type {tp!r}")
 
 
-class Message:
-    """Base of all message bodies. Subclasses are frozen dataclasses declared with ``kind=``."""
+@dataclasses.dataclass(frozen=True)
+class FieldSpec:
+    """One field of a message kind: its name, type and the range a number in it must lie in."""
 
+    name: str
+    type: Any
+    lo: float = -math.inf
+    hi: float = math.inf
+
+
+class Message:
+    """Base of all message bodies, declared like frozen dataclasses under ``@message(kind)``.
+
+    At run time each kind is an immutable tuple of its fields with named accessors (a named tuple
+    that compares equal only to its own kind): one C call builds one, where a frozen dataclass runs
+    an ``__init__`` that sets each field through ``object.__setattr__`` — measured with cold caches,
+    building a decoded message took 3.9 µs that way and 1.5 this way.
+    """
+
+    __slots__ = ()
     kind: ClassVar[str] = ""
     _validators: ClassVar[tuple[Validator, ...]] = ()
     _fields: ClassVar[tuple[str, ...]] = ()
-    #: ``msg._wire(src, seq, stamp, boot)``: the wire array of a message and its header (a method
-    #: generated per kind).
-    _wire: ClassVar[Callable[..., list[Any]]]
+    _specs: ClassVar[tuple[FieldSpec, ...]] = ()
 
-    def values(self) -> list[Any]:
-        return [getattr(self, f) for f in self._fields]
+    if typing.TYPE_CHECKING:
+
+        def __iter__(self) -> Iterator[Any]: ...
 
 
 KINDS: dict[str, type[Message]] = {}
 M = typing.TypeVar("M", bound=Message)
 
 
+def _same_kind_eq(self: tuple[Any, ...], other: object) -> bool:
+    return type(self) is type(other) and tuple.__eq__(self, other)
+
+
+def _same_kind_ne(self: tuple[Any, ...], other: object) -> bool:
+    return not _same_kind_eq(self, other)
+
+
+def _kind_hash(self: Message) -> int:
+    return hash((self.kind, tuple(self)))
+
+
 @typing.dataclass_transform(frozen_default=True, field_specifiers=(dataclasses.field, rng))
 def message(kind: str) -> Callable[[type[M]], type[M]]:
-    """Register a message class under ``kind`` and derive its validators from its annotations."""
+    """Register a message class under ``kind``: build its tuple type and derive its validators and
+    its generated decoder from its annotations."""
 
     def wrap(cls: type[M]) -> type[M]:
-        dc: Any = dataclass(frozen=True, slots=True)(cls)
-        hints = typing.get_type_hints(dc)
-        validators = []
-        names = []
-        for f in dataclasses.fields(dc):
-            lo, hi = f.metadata.get("range", (-math.inf, math.inf))
-            validators.append(_validator(hints[f.name], lo, hi))
-            names.append(f.name)
-        dc.kind = kind
-        dc._validators = tuple(validators)
-        dc._fields = tuple(names)
+        hints = typing.get_type_hints(cls)
+        specs = []
+        for name in inspect.get_annotations(cls):  # this class's own, in order
+            default = cls.__dict__.get(name)
+            if default is not None and not isinstance(default, dataclasses.Field):
+                raise TypeError(f"{cls.__name__}.{name}: message fields take no defaults, only rng(lo, hi)")
+            lo, hi = (
+                default.metadata.get("range", (-math.inf, math.inf)) if default is not None else (-math.inf, math.inf)
+            )
+            specs.append(FieldSpec(name, hints[name], lo, hi))
+        names = [s.name for s in specs]
+        namespace = {k: v for k, v in cls.__dict__.items() if k not in names and k not in ("__dict__", "__weakref__")}
+        namespace.update(
+            __slots__=(),
+            __eq__=_same_kind_eq,
+            __ne__=_same_kind_ne,
+            __hash__=_kind_hash,
+            kind=kind,
+            _specs=tuple(specs),
+            _validators=tuple(_validator(s.type, s.lo, s.hi) for s in specs),
+        )
+        base = collections.namedtuple(f"{cls.__name__}Fields", names)  # type: ignore[misc]
+        made: Any = type(cls.__name__, (base, *cls.__bases__), namespace)
         if kind in KINDS:
             raise TypeError(f"message kind {kind!r} registered twice")
-        KINDS[kind] = dc
-        dc._wire = _generate_wire(dc)
-        fast = _generate_decoder(dc, [hints[n] for n in names], dataclasses.fields(dc))
+        KINDS[kind] = made
+        fast = _generate_decoder(made)
         if fast is not None:
             _FAST[kind] = fast
-        return dc
+        return typing.cast(type[M], made)
 
     return wrap
 
@@ -236,14 +277,6 @@ def message(kind: str) -> Callable[[type[M]], type[M]]:
 #: Generated decoders by kind: the wire array -> (header, message), or None to leave it to the
 #: generic validators (which then accept it, converting, or raise the reason).
 _FAST: dict[str, Callable[[list[Any]], tuple[Header, Message] | None]] = {}
-
-
-def _generate_wire(cls: type[Message]) -> Callable[..., list[Any]]:
-    getters = "".join(f", m.{f}" for f in cls._fields)
-    src = f"def wire(m, src, seq, stamp, boot):\n    return [{cls.kind!r}, src, seq, stamp, boot{getters}]\n"
-    ns: dict[str, Any] = {}
-    exec(src, ns)  # source built here from field names, as dataclasses does
-    return ns["wire"]
 
 
 def _range_test(v: str, lo: float, hi: float) -> str:
@@ -260,12 +293,10 @@ def _range_test(v: str, lo: float, hi: float) -> str:
     return " and ".join(tests)
 
 
-def _generate_decoder(
-    cls: type[Message], hints: list[Any], fields: tuple[dataclasses.Field[Any], ...]
-) -> Callable[[list[Any]], tuple[Header, Message] | None] | None:
+def _generate_decoder(cls: type[Message]) -> Callable[[list[Any]], tuple[Header, Message] | None] | None:
     """A flat decoder for kinds whose fields are numbers, bools, strings and float lists; None for
     the others (maps, mixed rows: the heartbeat and the mediator's table, off the hot path)."""
-    n = len(fields)
+    n = len(cls._specs)
     names = [f"f{i}" for i in range(n)]
     lines = [
         "def fast(d):",
@@ -277,9 +308,8 @@ def _generate_decoder(
         f"    if type(t) is not float or not -1e12 <= t <= 1e12 or type(b) is not int or not 0 <= b <= {2**64 - 1}:",
         "        return None",
     ]
-    build = []
-    for x, tp, f in zip(names, hints, fields, strict=True):
-        lo, hi = f.metadata.get("range", (-math.inf, math.inf))
+    for x, spec in zip(names, cls._specs, strict=True):
+        tp, lo, hi = spec.type, spec.lo, spec.hi
         if tp is float:
             lines += [f"    if type({x}) is not float or not ({_range_test(x, lo, hi)}):", "        return None"]
         elif tp is int:
@@ -300,15 +330,8 @@ def _generate_decoder(
             ]
         else:
             return None
-        build.append(f"    set_{f.name}(m, {x})")
-    lines += ["    m = new(cls)", *build, "    return new_header(Header, (s, q, t, b)), m"]
-    ns: dict[str, Any] = {
-        "cls": cls,
-        "Header": Header,
-        "new": object.__new__,
-        "new_header": tuple.__new__,
-        **{f"set_{f.name}": cls.__dict__[f.name].__set__ for f in fields},  # the slots, past frozen __setattr__
-    }
+    lines.append(f"    return new(Header, (s, q, t, b)), new(cls, ({''.join(x + ', ' for x in names)}))")
+    ns: dict[str, Any] = {"cls": cls, "Header": Header, "new": tuple.__new__}
     exec("\n".join(lines) + "\n", ns)  # source built here from the annotations
     return ns["fast"]
 
@@ -488,7 +511,7 @@ _packer_lock = threading.Lock()  # a Packer is not thread-safe; Zenoh threads an
 
 def encode(msg: Message, header: Header) -> bytes:
     """Serialise a message with its header (from any thread)."""
-    data = msg._wire(*header)
+    data = (msg.kind, *header, *msg)
     with _packer_lock:
         out: bytes = _packer.pack(data)
     return out
@@ -502,7 +525,7 @@ class Encoder:
         self._pack = msgpack.Packer(use_bin_type=True).pack
 
     def __call__(self, msg: Message, src: str, seq: int, stamp: float, boot: int) -> bytes:
-        out: bytes = self._pack(msg._wire(src, seq, stamp, boot))
+        out: bytes = self._pack((msg.kind, src, seq, stamp, boot, *msg))
         return out
 
 

@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import contextlib
-import dataclasses
 import math
 import typing
 
@@ -20,6 +19,7 @@ from subsume.bus.messages import (
     Message,
     Odometry,
     Sonar,
+    Velocity,
     decode,
     decode_checked,
     encode,
@@ -47,12 +47,7 @@ def _strategy(tp: object, lo: float, hi: float) -> st.SearchStrategy[object]:
 
 
 def message_strategy(cls: type[Message]) -> st.SearchStrategy[Message]:
-    hints = typing.get_type_hints(cls)
-    fields = {}
-    for f in dataclasses.fields(cls):  # type: ignore[arg-type]
-        lo, hi = f.metadata.get("range", (-math.inf, math.inf))
-        fields[f.name] = _strategy(hints[f.name], lo, hi)
-    return st.builds(cls, **fields)
+    return st.builds(cls, **{f.name: _strategy(f.type, f.lo, f.hi) for f in cls._specs})
 
 
 headers = st.builds(
@@ -158,7 +153,6 @@ def _near_valid(draw: st.DrawFn, kind: str) -> list[object]:
 
 def _example(cls: type[Message]) -> Message:
     """A valid message of ``cls`` with every number inside its range."""
-    hints = typing.get_type_hints(cls)
 
     def value(tp: object, lo: float, hi: float) -> object:
         mid = min(max(0.5, lo), hi)
@@ -169,8 +163,7 @@ def _example(cls: type[Message]) -> Message:
             return {"k": 1.0}
         return {float: mid, int: int(mid), bool: True, str: "s"}.get(tp, 1.5)  # type: ignore[call-overload]
 
-    fields = dataclasses.fields(cls)  # type: ignore[arg-type]
-    return cls(*(value(hints[f.name], *f.metadata.get("range", (-math.inf, math.inf))) for f in fields))
+    return cls(*(value(f.type, f.lo, f.hi) for f in cls._specs))
 
 
 def _assert_agree(wire: list[object]) -> None:
@@ -205,3 +198,15 @@ def test_the_generated_decoder_agrees_on_every_item_made_awkward(kind: str) -> N
             if isinstance(base[i], list):
                 wire[i] = [bad, *base[i][1:]]
                 _assert_agree(wire)
+
+
+def test_messages_compare_equal_only_to_their_own_kind_and_are_immutable() -> None:
+    assert Force(1.0, 2.0) == Force(1.0, 2.0)
+    assert hash(Force(1.0, 2.0)) == hash(Force(1.0, 2.0))
+    assert Force(1.0, 2.0) != Velocity(1.0, 2.0)  # the same numbers, another meaning
+    assert Force(1.0, 2.0) != (1.0, 2.0)
+    assert len({Force(1.0, 2.0), Velocity(1.0, 2.0)}) == 2
+    with pytest.raises(AttributeError):
+        Force(1.0, 2.0).x = 3.0  # type: ignore[misc]
+    assert repr(Force(1.0, 2.0)) == "Force(x=1.0, y=2.0)"
+    assert Force(y=2.0, x=1.0) == Force(1.0, 2.0)
