@@ -93,6 +93,7 @@ def test_a_restarted_adapter_resumes_with_zero_velocity_first(procs: Procs) -> N
         assert motors.wait(lambda items: any(m.v > 0 for _, _, m in items), 30)  # type: ignore[attr-defined]
         old = _ps(bus)["robot"].status
         assert old is not None
+        first_boot = motors.items[-1][1].boot  # type: ignore[attr-defined]  # before the kill: the new one may be quick
         gone = threading.Event()
         bus.watch_alive(  # type: ignore[attr-defined]
             keys.alive("robot", "robot"), lambda _k, alive: None if alive else gone.set(), history=False
@@ -101,7 +102,6 @@ def test_a_restarted_adapter_resumes_with_zero_velocity_first(procs: Procs) -> N
         assert gone.wait(10)
         assert wait_for_status_all(bus, ["turn", "forward", "avoid", "wander", "mediator@robot"])  # they go on
         assert wait_for_pid_change(bus, "robot", old.pid, 15.0)
-        first_boot = motors.items[-1][1].boot  # type: ignore[attr-defined]
         assert motors.wait(lambda items: any(h.boot != first_boot for _, h, _ in items), 15)  # type: ignore[attr-defined]
         new = [m for _, h, m in motors.items if h.boot != first_boot]  # type: ignore[attr-defined]
         assert (new[0].v, new[0].w) == (0.0, 0.0)  # type: ignore[attr-defined]
