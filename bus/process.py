@@ -23,7 +23,7 @@ from . import keys
 from .clock import BusClock
 from .config import BusSettings
 from .mediation import SeqFilter
-from .messages import Header, Message, Rewire, Signal, Status, decode, encode
+from .messages import Header, Message, Rewire, Signal, Status, decode, decode_as, encode
 from .session import Bus, Publisher, RateLimitedLog
 
 log = logging.getLogger("subsume")
@@ -51,6 +51,7 @@ class BusProcess:
         self.clock = BusClock(clock_mode)
         self.boot = random.getrandbits(63)
         self.started = time.time()
+        self._machine, self._pid = hostname(), os.getpid()  # once: the heartbeat should cost little
         self.counters: dict[str, float] = {"in": 0, "out": 0, "drops": 0}
         self.stop = threading.Event()
         self.wake = threading.Event()
@@ -142,7 +143,7 @@ class BusProcess:
     def receive(self, where: str, payload: bytes, kind: type[M], seq: SeqFilter) -> tuple[Header, M] | None:
         """Decode a payload for an input that takes ``kind``; a bad, wrong or replayed one is a drop."""
         try:
-            header, msg = decode(payload)
+            header, msg = decode_as(payload, kind)
         except MessageError as err:
             self.drop(where, err)
             return None
@@ -166,7 +167,7 @@ class BusProcess:
         if not force and (now < self._next_beat or self.stuck()):
             return
         self._next_beat = now + HEARTBEAT
-        st = Status(self.name, self.node, hostname(), os.getpid(), self.started, self.state(), dict(self.counters))
+        st = Status(self.name, self.node, self._machine, self._pid, self.started, self.state(), dict(self.counters))
         self._status_pub.put(encode(st, self._header("status", self.clock.now())))
 
     def _header(self, port: str, stamp: float) -> Header:

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import contextlib
+import functools
 import math
 import typing
 
@@ -21,6 +22,7 @@ from subsume.bus.messages import (
     Sonar,
     Velocity,
     decode,
+    decode_as,
     decode_checked,
     encode,
 )
@@ -167,16 +169,21 @@ def _example(cls: type[Message]) -> Message:
 
 
 def _assert_agree(wire: list[object]) -> None:
+    """decode, and decode_as for every kind, give what the generic validators give: the same message
+    with the same field types, or a MessageError."""
     payload = msgpack.packb(wire, use_bin_type=True)
+    decoders = [decode, *(functools.partial(decode_as, kind=k) for k in KINDS.values())]
     try:
         want = decode_checked(msgpack.unpackb(payload, raw=False))
     except MessageError:
-        with pytest.raises(MessageError):
-            decode(payload)
+        for dec in decoders:
+            with pytest.raises(MessageError):
+                dec(payload)
         return
-    got = decode(payload)
-    assert got == want
-    assert [type(getattr(got[1], f)) for f in got[1]._fields] == [type(getattr(want[1], f)) for f in want[1]._fields]
+    for dec in decoders:
+        got = dec(payload)
+        assert got == want
+        assert [type(v) for v in got[1]] == [type(v) for v in want[1]]
 
 
 @pytest.mark.parametrize("kind", sorted(KINDS))
