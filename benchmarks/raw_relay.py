@@ -32,7 +32,7 @@ def main() -> None:
         from benchmarks.relay import Relay
         from subsume.bus.mediation import SeqFilter
         from subsume.bus.messages import Header, Sonar, decode, encode
-        from subsume.nodes.module import Ports, Slot
+        from subsume.nodes.module import Ports
 
         module, ports, seq, out = Relay(), Ports(Relay.inputs), SeqFilter(), [0]
 
@@ -41,7 +41,7 @@ def main() -> None:
             h, m = decode(sample.payload.to_bytes())
             if not isinstance(m, Sonar) or not seq.accept(h):
                 return
-            ports.put("sonar", Slot(m, h, time.time()))
+            ports.put("sonar", m, h, time.time())
             ports.begin_step({"sonar"})
             for msg in module.step(ports, time.time()).values():
                 out[0] += 1

@@ -22,7 +22,7 @@ from collections.abc import Callable, Mapping, Sequence
 from typing import Any
 
 from ..errors import MessageError
-from ..nodes.module import Module, Ports, Slot
+from ..nodes.module import Module, Ports
 from . import keys
 from .config import BusSettings
 from .mediation import SeqFilter
@@ -110,7 +110,7 @@ class ModuleRunner(BusProcess):
                     if port in unseen:
                         counters["overwritten"] += 1
                     now = clock.now()
-                    ports.put(port, Slot(got[1], got[0], now))
+                    ports.put(port, got[1], got[0], now)
                     unseen.add(port)
                     counters["in"] += 1
                     self.step_once(now)

@@ -14,7 +14,7 @@ import dataclasses
 import math
 from collections.abc import Mapping
 from dataclasses import dataclass
-from typing import Any, ClassVar, TypeVar
+from typing import Any, ClassVar, NamedTuple, TypeVar
 
 from ..bus.messages import Header, Message
 from ..errors import ConfigError, PortError
@@ -24,8 +24,7 @@ M = TypeVar("M", bound=Message)
 NIL = "nil"
 
 
-@dataclass(slots=True)
-class Slot:
+class Slot(NamedTuple):
     """What an input port holds: the latest message, its header and when it arrived (bus time)."""
 
     msg: Message
@@ -38,7 +37,7 @@ class Ports:
 
     def __init__(self, declared: Mapping[str, type[Message]]) -> None:
         self._declared = declared
-        self._slots: dict[str, Slot] = {}
+        self._slots: dict[str, tuple[Message, Header, float]] = {}  # a Slot's fields: no call to build
         self._new: frozenset[str] = frozenset()
 
     def _check(self, port: str) -> None:
@@ -48,10 +47,11 @@ class Ports:
     # put, get and new run on every message: the declared check is inlined, and a present slot was
     # checked when it was put
 
-    def put(self, port: str, slot: Slot) -> None:
+    def put(self, port: str, msg: Message, header: Header, at: float) -> None:
+        """File ``msg`` (with its header, arrived at bus time ``at``) into ``port``'s register."""
         if port not in self._declared:
             self._check(port)
-        self._slots[port] = slot
+        self._slots[port] = (msg, header, at)
 
     def begin_step(self, new: set[str] | frozenset[str]) -> None:
         self._new = frozenset(new)
@@ -62,7 +62,7 @@ class Ports:
         if slot is None:
             self._check(port)
             return None
-        msg = slot.msg
+        msg = slot[0]
         if not isinstance(msg, kind):
             raise PortError(f"port {port!r} holds {msg.kind}, not {kind.kind}")
         return msg
@@ -78,12 +78,12 @@ class Ports:
         """Bus seconds since ``port`` last received a message (inf if never)."""
         self._check(port)
         slot = self._slots.get(port)
-        return math.inf if slot is None else now - slot.at
+        return math.inf if slot is None else now - slot[2]
 
     def fresh(self, port: str, kind: type[M], now: float, within: float) -> M | None:
         """The latest message on ``port`` if it arrived within ``within`` bus seconds, else None."""
         msg = self.get(port, kind)
-        return msg if msg is not None and now - self._slots[port].at <= within else None
+        return msg if msg is not None and now - self._slots[port][2] <= within else None
 
 
 Outputs = dict[str, Message]

@@ -118,7 +118,7 @@ class Lockstep:
                     inst.module.reset()
                     inst.reset = False
                 for port, slot in inst.pending.items():
-                    inst.ports.put(port, slot)
+                    inst.ports.put(port, *slot)
                 inst.ports.begin_step(set(inst.pending))
                 inst.pending = {}
                 for port, msg in inst.module.step(inst.ports, self.t).items():

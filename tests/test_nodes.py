@@ -9,7 +9,7 @@ import pytest
 from subsume.bus.messages import Busy, Distance, Force, Goal, Halt, Header, Heading, Message, Motion, Odometry, Sonar
 from subsume.errors import ConfigError, PortError
 from subsume.nodes import load_node
-from subsume.nodes.module import NIL, Module, Ports, Slot, wrap_angle
+from subsume.nodes.module import NIL, Module, Ports, wrap_angle
 
 A0 = math.radians(15)
 
@@ -24,7 +24,7 @@ class Script:
 
     def step(self, now: float, **inputs: Message) -> dict[str, Message]:
         for port, msg in inputs.items():
-            self.ports.put(port, Slot(msg, Header("test", self.seq, now), now))
+            self.ports.put(port, msg, Header("test", self.seq, now), now)
             self.seq += 1
         self.ports.begin_step(set(inputs))
         return self.m.step(self.ports, now)
