@@ -3,6 +3,7 @@ liveliness, heartbeats, the CLI's ps/kill/echo, and bad input."""
 
 from __future__ import annotations
 
+import math
 import signal
 import threading
 import time
@@ -11,7 +12,7 @@ import msgpack
 from conftest import Inbox, Procs
 
 from subsume.bus import keys
-from subsume.bus.messages import Force, Header, Heading, Signal, encode
+from subsume.bus.messages import Clock, Force, Header, Heading, Signal, encode
 from subsume.bus.session import Bus
 
 
@@ -79,6 +80,34 @@ def wait_for_status(bus: Bus, name: str, pred, timeout: float = 5.0) -> bool:  #
         return box.wait(lambda items: any(pred(m) for _, _, m in items), timeout)
     finally:
         sub.undeclare()
+
+
+def test_input_before_the_first_sim_clock_tick_waits_in_its_register(router: Procs, bus: Bus) -> None:
+    """On sim time, a module does not step before the simulator's first tick; what arrives meanwhile
+    waits in the register (the latest message wins, one overwritten unseen is counted) and is
+    stepped on when the clock starts."""
+    router.start("node", "runaway", "--system", "level0", "--clock", "sim")
+    assert wait_alive(bus, "runaway")
+    out = Inbox()
+    bus.subscribe(keys.out("robot", "runaway", "heading"), out)
+    src = keys.out("robot", "feelforce", "force")
+    box = Inbox()
+    bus.subscribe(keys.status("robot", "runaway"), box)
+    seq = 0
+    while not box.wait(lambda items: any(m.counters["in"] >= 1 for _, _, m in items), 0.3):
+        publish(bus, src, [force(seq, 0.0, -5.0)])  # until the route is proven: flee along -y ...
+        seq += 1
+        assert seq < 50
+    publish(bus, src, [force(seq, 0.0, -5.0), force(seq + 1, -5.0, 0.0)])  # ... no: the latest says -x
+    assert box.wait(lambda items: any(m.counters["overwritten"] >= 1 for _, _, m in items), 5)
+    last = box.msgs()[-1]
+    assert last.state == "waiting-clock"  # type: ignore[attr-defined]
+    assert last.counters["steps"] == 0  # type: ignore[attr-defined]
+    assert out.items == []
+    bus.put(keys.clock("robot"), encode(Clock(1.0, 1.0), Header("sim", 0, 1.0)))
+    assert out.wait(lambda items: len(items) >= 1, 5)
+    first = out.msgs()[0]
+    assert isinstance(first, Heading) and abs(abs(first.angle) - math.pi) < 1e-3
 
 
 def test_malformed_input_is_a_counted_drop_and_the_process_lives(router: Procs, bus: Bus) -> None:
