@@ -12,14 +12,14 @@ Decoding validates everything: array shape, known kind, field types, finite numb
 failure is a :class:`~subsume.errors.MessageError`; receivers count it as a drop and carry on. Nothing
 here knows Zenoh: the codec is plain bytes in, typed objects out.
 
-Each kind gets a decoder and an encoder generated from its annotations when it is registered (as
-``dataclasses`` and ``namedtuple`` generate their methods): one flat function of type-identity checks
-and chained comparisons, no calls per field. A module process decodes each message after sleeping
-while others ran, with its caches cold, and there every call and every distinct C function costs:
-the generic validators took 42 µs per message cold (4.8 warm), the generated decoder 22 µs, most of
-it msgpack itself. The generated decoder accepts a strict subset of what the generic validators
-accept; anything it does not accept at once goes to them, so an error is found and worded in one
-place, and an int in a float field is still converted there.
+Each kind gets a decoder generated from its annotations when it is registered (as ``dataclasses``
+and ``namedtuple`` generate their methods): one flat function of type-identity checks and chained
+comparisons, no calls per field. A module process decodes each message after sleeping while others
+ran, with its caches cold, and there every call and every distinct C function costs: the generic
+validators took 42 µs per message cold (4.8 warm), the generated decoder 22 µs with msgpack, then
+less as messages became tuples. It accepts a strict subset of what the generic validators accept;
+anything it does not accept at once goes to them, so an error is found and worded in one place, and
+an int in a float field is still converted there.
 """
 
 from __future__ import annotations
