@@ -164,7 +164,7 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--mode", default="both", choices=["peer", "client", "both"])
     ap.add_argument("--rate", type=float, default=200.0)
-    ap.add_argument("--n", type=int, default=1000)
+    ap.add_argument("--n", type=int, default=3000, help="messages per chain at --rate (p99 needs thousands)")
     ap.add_argument("--breakdown", action="store_true", help="also raw relays doing a module's per-message work")
     args = ap.parse_args()
     modes = ["peer", "client"] if args.mode == "both" else [args.mode]

@@ -3,10 +3,14 @@ back at the robot — FEELFORCE → RUNAWAY → mediator → TURN → robot, 5 h
 wandering system (14 module processes and the mediator) running on these 2 cores. Beside it, raw
 Zenoh through 5 relay processes in the same run, interleaved frame by frame.
 
-    python benchmarks/reflex.py [--frames 400]
+    python benchmarks/reflex.py [--frames 1000]
 
 The benchmark plays the robot: it publishes sonar frames at 20 Hz with an obstacle 0.2 m ahead (so
 RUNAWAY fires on every frame) and listens to TURN's motor output.
+
+About 5 % of frames get no answer within 25 ms, in runs of 10: each time AVOID sends a heading (on
+WANDER's new heading, every 10 s), it suppresses RUNAWAY's heading into TURN for its time constant,
+T = 0.5 s — the paper's semantics, not lost or late messages.
 """
 
 from __future__ import annotations
@@ -30,7 +34,7 @@ SYSTEM = "explore"
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("--frames", type=int, default=400)
+    ap.add_argument("--frames", type=int, default=1000, help="frames timed (p99 needs many)")
     args = ap.parse_args()
     system = wiring.load(SYSTEM)
     modules = [m for m in system.modules if m != wiring.ROBOT]
