@@ -1,5 +1,5 @@
-"""The hardware adapter with the sim backend, as a real process: watchdog, clamping, rejection of
-bad commands, e-stop, and zero velocity on shutdown."""
+"""The hardware adapter with the sim backend, as a real process: clamping, rejection of bad commands,
+e-stop, and zero velocity on shutdown (the watchdog is in the contract suite, for every backend)."""
 
 from __future__ import annotations
 
@@ -33,27 +33,6 @@ class Driver(threading.Thread):
 
 def adapter(procs: Procs, *extra: str):  # type: ignore[no-untyped-def]
     return procs.start("adapter", "--system", "level0", "--world", "jump", "--no-noise", *extra)
-
-
-def test_watchdog_stops_the_motors_when_commands_stop(router: Procs, bus: Bus) -> None:
-    ad = adapter(router, "--watchdog", "0.3")
-    assert wait_alive(bus, "robot")
-    motors = Inbox()
-    bus.subscribe(MOTORS, motors)
-    d = Driver(bus, 0.2)
-    d.start()
-    assert motors.wait(lambda items: any(m.v == 0.2 for _, _, m in items))  # type: ignore[attr-defined]
-    d.halt.set()
-    d.join()
-    n = len(motors.items)
-    assert motors.wait(lambda items: len(items) > n and items[-1][2].v == 0.0)  # type: ignore[attr-defined]
-    # in bus time, the motors stopped within the watchdog interval plus one frame of the last command
-    after = motors.items[n:]
-    last_moving = max((h.stamp for _, h, m in motors.items if m.v != 0), default=0.0)  # type: ignore[attr-defined]
-    first_zero = min(h.stamp for _, h, m in after if m.v == 0.0)  # type: ignore[attr-defined]
-    assert first_zero - last_moving <= 0.3 + 0.05 + 1e-6
-    assert wait_for_status(bus, "robot", lambda s: s.counters["watchdog_stops"] >= 1)
-    assert ad.poll() is None
 
 
 def test_commands_are_clamped_and_bad_ones_rejected(router: Procs, bus: Bus) -> None:

@@ -150,7 +150,9 @@ def test_commands_are_clamped_to_the_limits_and_non_finite_ones_rejected(rig: Ri
 
 
 def test_adapter_watchdog_stops_the_device(rig: Rig, router: Procs, bus: Bus) -> None:
-    router.start("adapter", "--system", "level0", "--watchdog", "0.3", *rig.adapter_args)
+    """Commands stop: within the watchdog interval (plus one frame) the adapter commands zero, and the
+    device really stops; the adapter lives on."""
+    ad = router.start("adapter", "--system", "level0", "--watchdog", "0.3", *rig.adapter_args)
     assert wait_alive(bus, "robot")
     motors = Inbox()
     bus.subscribe(MOTORS, motors)
@@ -171,6 +173,7 @@ def test_adapter_watchdog_stops_the_device(rig: Rig, router: Procs, bus: Bus) ->
     if rig.speed() is not None:
         assert until(lambda: abs(rig.speed() or 0.0) < 1e-6)  # and the device really stopped
     assert wait_for_status(bus, "robot", lambda s: s.counters["watchdog_stops"] >= 1)
+    assert ad.poll() is None
 
 
 def drive_until_applied(bus: Bus, motors: Inbox, v: float) -> None:
