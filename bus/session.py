@@ -136,6 +136,27 @@ class Bus:
         with contextlib.suppress(ValueError):
             self._keep.remove(sub)
 
+    def wait_subscribed(self, key: str, timeout: float = 5.0) -> bool:
+        """Whether this session learns of a subscriber matching ``key`` within ``timeout`` seconds.
+
+        A put before then reaches nobody: a process's subscriptions take a moment to spread after its
+        liveliness token shows. For tests and tools that must know their message is heard."""
+        seen = threading.Event()
+        try:
+            pub = self._session.declare_publisher(key)
+            listener = pub.declare_matching_listener(lambda status: seen.set() if status.matching else None)
+        except zenoh.ZError as err:
+            raise BusError(f"could not watch for subscribers of {key!r}: {err}") from err
+        try:
+            now = pub.matching_status  # a MatchingStatus at run time (zenoh's stub says bool)
+            if getattr(now, "matching", now) is True:
+                seen.set()
+            return seen.wait(timeout)
+        finally:
+            with contextlib.suppress(zenoh.ZError):
+                listener.undeclare()
+                pub.undeclare()
+
     def token(self, key: str) -> Any:
         try:
             tok = self._session.liveliness().declare_token(key)

@@ -469,6 +469,8 @@ def test_fuzzing_every_key_of_a_running_robot_kills_nothing_and_never_drives_uns
         ]
         for cls in KINDS.values():  # every kind, on every key: most of them the wrong kind there
             nasty.append(msgpack.packb([cls.kind, "forged", 2**41, 0.0, 9, *([0] * len(cls._fields))]))
+        for key in targets:  # every key is heard before the fuzz (a put before that reaches nobody)
+            assert bus.wait_subscribed(key, 30), key  # type: ignore[attr-defined]
         for _ in range(3):
             for key in targets:
                 for payload in nasty:

@@ -212,3 +212,10 @@ def test_bad_arguments_exit_2_with_a_message(procs: Procs, tmp_path) -> None:  #
         r = procs.run(*args)
         assert r.returncode == 2, (args, r.returncode, r.stderr)
         assert words in r.stderr, (args, r.stderr)
+
+
+def test_wait_subscribed_tells_when_a_put_will_be_heard(router: Procs, bus: Bus) -> None:
+    key = keys.out("robot", "nobody", "x")
+    assert not bus.wait_subscribed(key, 0.2)
+    router.start("node", "runaway", "--system", "level0", "--clock", "wall")
+    assert bus.wait_subscribed(keys.out("robot", "feelforce", "force"), 15)  # RUNAWAY's input
