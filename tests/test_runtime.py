@@ -176,6 +176,14 @@ def test_cli_kill_stops_a_module_through_the_bus(router: Procs, bus: Bus) -> Non
     assert p.wait(10) == 0
 
 
+def test_cli_kill_and_reset_of_a_module_nobody_runs_say_so(router: Procs) -> None:
+    """Not "asked it to stop" of a message nobody could hear: exit 1, and what to look at."""
+    for cmd in ("kill", "reset"):
+        r = router.run(cmd, "ghost")
+        assert r.returncode == 1, r.stdout
+        assert "no process 'ghost'" in r.stderr and "subsume ps" in r.stderr
+
+
 def test_cli_kill_with_a_signal_and_echo(router: Procs, bus: Bus) -> None:
     p = router.start("node", "runaway", "--system", "level0", "--clock", "wall")
     assert wait_alive(bus, "runaway")

@@ -15,7 +15,7 @@ import typer
 from ..bus import keys
 from ..bus.messages import Message, Status, Wires, decode
 from ..bus.process import STALE_AFTER
-from ..errors import ConfigError, MessageError
+from ..errors import BusError, ConfigError, MessageError
 from .common import Connect, Listen, Mode, Robot, ZenohConfig, errors, settings
 
 
@@ -316,11 +316,19 @@ def _signal_local(robot: str, module: str, sig: signal.Signals) -> int:
     return pids[0]
 
 
+#: How long a tool waits to learn that the process it addresses listens (a fresh session needs a moment).
+LISTENING_WAIT = 3.0
+
+
 def send_control(bus: object, robot: str, module: str, cmd: str) -> None:
-    """A control message (kill, reset) to a module, wherever it runs: its own process honours it."""
+    """A control message (kill, reset) to a module, wherever it runs: its own process honours it.
+    Sent once the module is known to listen, so that "asked it" is never said of a message nobody heard."""
     from ..bus.messages import Header, Signal, encode
 
-    bus.put(keys.control(robot, module, cmd), encode(Signal(0.0), Header("cli", 0, time.time())))  # type: ignore[attr-defined]
+    key = keys.control(robot, module, cmd)
+    if not bus.wait_subscribed(key, LISTENING_WAIT):  # type: ignore[attr-defined]
+        raise BusError(f"no process {module!r} of robot {robot!r} listens on the bus; `subsume ps` lists those running")
+    bus.put(key, encode(Signal(0.0), Header("cli", 0, time.time())))  # type: ignore[attr-defined]
 
 
 def request_stop(bus: object, robot: str, module: str) -> None:

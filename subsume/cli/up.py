@@ -228,10 +228,12 @@ class Stack:
 
 
 def announce_system(bus: object, robot: str, system_file: str) -> None:
-    """Tell every process on the bus to re-route to ``system_file``."""
+    """Tell every process on the bus to re-route to ``system_file`` (none listening: none to tell)."""
     from ..bus.messages import Header, Rewire, encode
+    from .inspect import LISTENING_WAIT
 
-    bus.put(keys.system(robot), encode(Rewire(system_file), Header("cli", 0, time.time())))  # type: ignore[attr-defined]
+    if bus.wait_subscribed(keys.system(robot), LISTENING_WAIT):  # type: ignore[attr-defined]
+        bus.put(keys.system(robot), encode(Rewire(system_file), Header("cli", 0, time.time())))  # type: ignore[attr-defined]
 
 
 def _progress(bus: object, robot: str, duration: float, stop: threading.Event) -> None:
@@ -433,7 +435,10 @@ def down(
         alive = {keys.last_chunk(k) for k in bus.alive(keys.alive(robot))}
         left &= alive
         for m in sorted(left):
-            request_stop(bus, robot, m)
+            try:
+                request_stop(bus, robot, m)
+            except BusError:  # it went on its own meanwhile
+                left.discard(m)
         if left and not gone.wait(10.0):
             typer.echo(f"still alive after 10 s: {', '.join(sorted(left))}", err=True)
         announce_system(bus, robot, below)
