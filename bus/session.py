@@ -144,18 +144,21 @@ class Bus:
         seen = threading.Event()
         try:
             pub = self._session.declare_publisher(key)
-            listener = pub.declare_matching_listener(lambda status: seen.set() if status.matching else None)
         except zenoh.ZError as err:
             raise BusError(f"could not watch for subscribers of {key!r}: {err}") from err
+        listener = None
         try:
+            listener = pub.declare_matching_listener(lambda status: seen.set() if status.matching else None)
             now = pub.matching_status  # a MatchingStatus at run time (zenoh's stub says bool)
             if getattr(now, "matching", now) is True:
                 seen.set()
             return seen.wait(timeout)
+        except zenoh.ZError as err:
+            raise BusError(f"could not watch for subscribers of {key!r}: {err}") from err
         finally:
-            with contextlib.suppress(zenoh.ZError):
-                listener.undeclare()
-                pub.undeclare()
+            for obj in (listener, pub):
+                with contextlib.suppress(zenoh.ZError, AttributeError):
+                    obj.undeclare()  # type: ignore[union-attr]
 
     def token(self, key: str) -> Any:
         try:
