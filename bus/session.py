@@ -104,9 +104,14 @@ class Bus:
         except zenoh.ZError as err:
             raise BusError(f"could not declare a publisher on {key!r}: {err}") from err
 
-    def put(self, key: str, payload: bytes) -> None:
+    def put(self, key: str, payload: bytes, *, block: bool = False) -> None:
+        """Publish once on ``key``. Zenoh drops a message when its send queue is full; with ``block``
+        the put waits for room instead (a burst that must arrive whole, as a test's)."""
         try:
-            self._session.put(key, payload)
+            if block:
+                self._session.put(key, payload, congestion_control=zenoh.CongestionControl.BLOCK)
+            else:
+                self._session.put(key, payload)
         except zenoh.ZError as err:
             raise BusError(f"put on {key!r} failed: {err}") from err
 

@@ -442,7 +442,7 @@ def test_fuzzing_every_key_of_a_running_robot_kills_nothing_and_never_drives_uns
 
     import msgpack
 
-    from subsume.bus.messages import KINDS, Header, Velocity, encode
+    from subsume.bus.messages import KINDS, Header, Velocity, decode, encode
 
     up, bus = start_launcher(procs, "up", "wander", "--world", "office")
     try:
@@ -473,13 +473,22 @@ def test_fuzzing_every_key_of_a_running_robot_kills_nothing_and_never_drives_uns
             assert bus.wait_subscribed(key, 30), key  # type: ignore[attr-defined]
         for _ in range(3):
             for key in targets:
-                for payload in nasty:
-                    bus.put(key, payload)  # type: ignore[attr-defined]
+                for payload in nasty:  # a burst: let it block rather than lose it in the send queue
+                    bus.put(key, payload, block=True)  # type: ignore[attr-defined]
+        latest: dict[str, float] = {}
+        counted = threading.Event()
+
+        def on_status(_k: str, payload: bytes) -> None:
+            _, st = decode(payload)
+            latest[st.module] = st.counters.get("drops", 0)  # type: ignore[attr-defined]
+            if sum(latest.values()) > 100:
+                counted.set()
+
+        bus.subscribe(keys.status("robot"), on_status)  # type: ignore[attr-defined]
+        assert counted.wait(10), latest
         assert wait_for_status_all(bus, [n for n in before if n != "router"])
         after = {n: p.status.pid for n, p in _ps(bus).items() if p.status}  # type: ignore[union-attr]
         assert after == before, "a process died or restarted"
-        ps = _ps(bus)
-        assert sum(p.status.counters.get("drops", 0) for p in ps.values() if p.status) > 100  # type: ignore[union-attr]
         for _, _, m in motors.items:
             assert abs(m.v) <= 0.4 + 1e-9 and abs(m.w) <= 2.0 + 1e-9  # type: ignore[attr-defined]
     finally:
