@@ -72,8 +72,7 @@ def _bad_number(v: Any, lo: float, hi: float) -> MessageError:
 
 
 def _check_float(lo: float, hi: float) -> Validator:
-    # the hot path of every decode: type() identity checks and one chained comparison (NaN fails it;
-    # x - x is 0.0 only for a finite x)
+    # one chained comparison: NaN fails it; x - x is 0.0 only for a finite x
     def check(v: Any) -> float:
         t = type(v)
         if t is not float:
@@ -93,15 +92,7 @@ def _check_floats(lo: float, hi: float) -> Validator:
             raise MessageError(f"expected a list, got {type(v).__name__}")
         if len(v) > _MAX_SEQ:
             raise MessageError(f"list of {len(v)} items (max {_MAX_SEQ})")
-        # the fast path, in C loops: all floats, a finite sum (no NaN, no inf), within [lo, hi]
-        if v and set(map(type, v)) == _FLOAT_ONLY:
-            try:
-                total = math.fsum(v)
-            except (OverflowError, ValueError):
-                total = math.nan
-            if total - total == 0.0 and lo <= min(v) and max(v) <= hi:
-                return tuple(v)
-        for x in v:  # the slow path finds the culprit (and lets ints through)
+        for x in v:  # finds the culprit, and lets ints through (all-float messages take the generated decoder)
             if type(x) is not float or not (lo <= x <= hi and x - x == 0.0):
                 if type(x) is int and lo <= x <= hi:
                     continue
@@ -109,9 +100,6 @@ def _check_floats(lo: float, hi: float) -> Validator:
         return tuple(map(float, v))
 
     return check
-
-
-_FLOAT_ONLY = {float}
 
 
 def _check_int(lo: float, hi: float) -> Validator:
