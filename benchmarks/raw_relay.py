@@ -37,7 +37,6 @@ def main() -> None:
         module, ports, seq, out = Relay(), Ports(Relay.inputs), SeqFilter(), [0]
 
         def relay(sample: zenoh.Sample) -> None:
-            str(sample.key_expr)
             h, m = decode(sample.payload.to_bytes())
             if not isinstance(m, Sonar) or not seq.accept(h):
                 return
