@@ -67,6 +67,7 @@ class Adapter(BusProcess):
         self._lock = threading.Lock()
         self._cmd: dict[str, tuple[float, float, float]] = {}  # input -> (v, w, bus time received)
         self._estop = False
+        self._reset_base = False  # asked on Zenoh's thread, done on the adapter's loop, which owns the device
         self.sim_t = 0.0
         self.counters.update({"watchdog_stops": 0, "estops": 0, "overruns": 0})
         self._dog_fired = True
@@ -144,9 +145,7 @@ class Adapter(BusProcess):
 
     def control(self, cmd: str, msg: Message) -> None:
         if cmd == "reset":
-            self._reset_base = True  # done on the adapter's loop, which owns the device
-
-    _reset_base = False
+            self._reset_base = True
 
     def state(self) -> str:
         if self._estop:
