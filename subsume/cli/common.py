@@ -49,11 +49,12 @@ HwSetting = Annotated[
 
 
 def hw_args(port: str | None, can_interface: str | None, channel: str | None, hw: list[str] | None) -> list[str]:
-    """The hardware options as ``--hw KEY=VALUE`` arguments of an adapter process that `up` starts
-    (which reads them with ``procs.hw_settings``)."""
-    named = {"port": port, "can_interface": can_interface, "channel": channel}
-    out = [f"{k}={v}" for k, v in named.items() if v is not None] + list(hw or [])
-    return [a for pair in out for a in ("--hw", pair)]
+    """The hardware options as ``--hw KEY=VALUE`` arguments of an adapter process that `up` starts:
+    the table ``procs.hw_settings`` makes of them (a malformed pair is refused here, before any start)."""
+    from .. import procs
+
+    table = procs.hw_settings(hw or [], port=port, can_interface=can_interface, channel=channel)
+    return [a for k, v in table.items() for a in ("--hw", f"{k}={v}")]
 
 
 def settings(
