@@ -10,15 +10,14 @@ from __future__ import annotations
 import logging
 import os
 import random
-import signal
 import socket
 import threading
 import time
 from collections.abc import Callable
-from types import FrameType
 from typing import TypeVar
 
 from ..errors import MessageError
+from ..signals import stop_event_on_signals
 from . import keys
 from .clock import BusClock
 from .config import BusSettings
@@ -73,12 +72,7 @@ class BusProcess:
         self.beat(force=True)
 
     def install_signals(self) -> None:
-        def on_signal(signum: int, _frame: FrameType | None) -> None:
-            self.stop.set()
-            self.wake.set()
-
-        signal.signal(signal.SIGTERM, on_signal)
-        signal.signal(signal.SIGINT, on_signal)
+        stop_event_on_signals(self.stop, self.wake)
 
     def close(self) -> None:
         self.bus.close()

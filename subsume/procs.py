@@ -10,7 +10,6 @@ from __future__ import annotations
 import argparse
 import logging
 import os
-import signal
 import sys
 import threading
 from dataclasses import dataclass, field
@@ -18,6 +17,7 @@ from dataclasses import dataclass, field
 from . import wiring
 from .bus import config as busconfig
 from .errors import BusError, ConfigError, SubsumeError
+from .signals import stop_event_on_signals
 
 log = logging.getLogger("subsume")
 
@@ -193,8 +193,7 @@ def run_router(listen: list[str] | None, zenoh_config: str | None = None) -> int
     bus = Bus.open_router(endpoints, zenoh_config)
     log.info("router %s listening on %s", bus.zid, ", ".join(endpoints))
     done = threading.Event()
-    signal.signal(signal.SIGTERM, lambda *_: done.set())
-    signal.signal(signal.SIGINT, lambda *_: done.set())
+    stop_event_on_signals(done)
     done.wait()
     bus.close()
     return 0

@@ -7,7 +7,6 @@ from __future__ import annotations
 
 import dataclasses
 import json
-import signal
 import sys
 import threading
 from collections.abc import Callable
@@ -16,6 +15,7 @@ from typing import Annotated, Any
 import typer
 
 from ..hardware import backend_class
+from ..signals import stop_event_on_signals
 from .common import errors
 
 app = typer.Typer(help="Device emulators: a Create 2 on a pty, ODrives on CAN, a CAN hub.", no_args_is_help=True)
@@ -24,8 +24,7 @@ app = typer.Typer(help="Device emulators: a Create 2 on a pty, ODrives on CAN, a
 def _serve(commands: dict[str, Callable[..., Any]], state: Callable[[], Any]) -> None:
     """Run fault commands from stdin until EOF or a signal."""
     done = threading.Event()
-    for s in (signal.SIGINT, signal.SIGTERM):
-        signal.signal(s, lambda *_: done.set())
+    stop_event_on_signals(done)
 
     def read() -> None:
         for line in sys.stdin:

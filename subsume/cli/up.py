@@ -12,7 +12,6 @@ from __future__ import annotations
 import json
 import os
 import shutil
-import signal
 import socket
 import sys
 import tempfile
@@ -31,6 +30,7 @@ from ..bus import keys
 from ..bus.config import BusSettings
 from ..errors import BusError, ConfigError
 from ..launch import Launcher, Supervisor, wait_alive
+from ..signals import stop_event_on_signals
 from .common import (
     CanInterface,
     Channel,
@@ -277,9 +277,7 @@ def run_sim(
     opts.clock = "sim"
     stack = Stack(opts, bus_settings)
     stop = threading.Event()
-    prev = {s: signal.getsignal(s) for s in (signal.SIGINT, signal.SIGTERM)}
-    for s in prev:
-        signal.signal(s, lambda *_: stop.set())
+    signals = stop_event_on_signals(stop)
     alive_at_end: list[str] = []
     try:
         stack.start()
@@ -298,8 +296,7 @@ def run_sim(
             pt.join(2.0)
     finally:
         codes = stack.stop()
-        for s, h in prev.items():
-            signal.signal(s, h)
+        signals.restore()
     track_path = Path(opts.track)
     if not track_path.is_file():
         raise BusError("the simulation left no track (the adapter failed; rerun with --logs DIR)")
@@ -375,8 +372,7 @@ def up(
     below = wiring.below_file(system) if attach else None
     stack = Stack(opts, settings(zenoh_config, mode, connect, listen))
     stop = threading.Event()
-    for s in (signal.SIGINT, signal.SIGTERM):
-        signal.signal(s, lambda *_: stop.set())
+    stop_event_on_signals(stop)
     sup = None
     try:
         stack.start()
