@@ -475,6 +475,7 @@ class Status(Message):
     started: float = rng(0.0)
     state: str
     counters: dict[str, float]
+    sched: str  # "rt 10" for a real-time process (subsume.realtime), "" otherwise
 
 
 @message("wires")

@@ -17,6 +17,7 @@ from collections.abc import Callable
 from typing import TypeVar
 
 from ..errors import MessageError
+from ..realtime import label as sched_label
 from ..signals import stop_event_on_signals
 from . import keys
 from .clock import BusClock
@@ -51,6 +52,7 @@ class BusProcess:
         self.boot = random.getrandbits(63)
         self.started = time.time()
         self._machine, self._pid = hostname(), os.getpid()  # once: the heartbeat should cost little
+        self._sched = sched_label()
         self.counters: dict[str, float] = {"in": 0, "out": 0, "drops": 0}
         self.stop = threading.Event()
         self.wake = threading.Event()
@@ -161,7 +163,9 @@ class BusProcess:
         if not force and (now < self._next_beat or self.stuck()):
             return
         self._next_beat = now + HEARTBEAT
-        st = Status(self.name, self.node, self._machine, self._pid, self.started, self.state(), dict(self.counters))
+        st = Status(
+            self.name, self.node, self._machine, self._pid, self.started, self.state(), dict(self.counters), self._sched
+        )
         self._status_pub.put(encode(st, self._header("status", self.clock.now())))
 
     def _header(self, port: str, stamp: float) -> Header:

@@ -14,7 +14,7 @@ import sys
 import threading
 from dataclasses import dataclass, field
 
-from . import wiring
+from . import realtime, wiring
 from .bus import config as busconfig
 from .errors import BusError, ConfigError, SubsumeError
 from .signals import stop_event_on_signals
@@ -74,6 +74,8 @@ def run_node(c: Common, module: str, params: list[str] | None = None) -> int:
         raise ConfigError(f"system {sysm.name!r} has no module {module!r}; it has {names}", entry=module)
     merged = {**spec.params, **parse_params(params)}
     spec.cls.make_params(merged, where="--param")
+    if spec.priority == "realtime":
+        realtime.enter(module)
     runner = ModuleRunner(
         c.settings(),
         c.robot,
@@ -103,6 +105,7 @@ def run_mediator(c: Common, host: str = "robot") -> int:
     setup_logging()
     sysm = wiring.load(c.system, c.robot)
     clock = c.check_clock()
+    realtime.enter("mediator")  # every suppressed wire, level 0's too, passes through it
     med = Mediator(
         c.settings(),
         c.robot,
@@ -169,6 +172,7 @@ def run_adapter(c: Common, a: AdapterOptions) -> int:
 
         table, source = backend_table(a.hw_config, a.backend, a.hw)
         base = cls.from_config(table, source)
+        realtime.enter("adapter")  # the motor commands' last hop and the watchdog that stops them
     ad = Adapter(
         c.settings(),
         c.robot,

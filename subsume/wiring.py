@@ -6,12 +6,14 @@ wires; it never edits them. A system is its top layer file with everything below
     layer = "wander"                 # this layer's name
     extends = "level0"               # the layer(s) below: a name in the search path or a path
     description = "..."
+    priority = "normal"              # its modules' CPU priority: "normal" or "realtime" (level 0's)
 
     [modules.wander]                 # a module instance; node defaults to the instance name
     node = "wander"
     params = { period = 10.0 }
     host = "robot"                   # where it runs (default "robot"); one mediator per host
     restart = "never"                # supervision by `subsume up`: never, on-failure, always
+    priority = "normal"              # or "realtime" (SCHED_FIFO); default: the layer's priority
 
     [[wire]]                         # a source port feeding one or more sink ports
     from = "wander.attract"
@@ -54,6 +56,7 @@ SYSTEMS_DIR = Path(__file__).resolve().parent / "nodes" / "systems"
 ENV_PATH = "SUBSUME_SYSTEMS_PATH"
 DEFAULT_HOST = "robot"
 RESTART_POLICIES = ("never", "on-failure", "always")
+PRIORITIES = ("normal", "realtime")  # see subsume.realtime
 ROBOT = "robot"
 
 
@@ -67,6 +70,7 @@ class ModuleSpec:
     layer: str
     file: str
     restart: str = "never"
+    priority: str = "normal"
 
 
 @dataclass(frozen=True)
@@ -273,7 +277,7 @@ class _Builder:
         except OSError as err:
             raise ConfigError(f"cannot read: {err.strerror}", file=str(path)) from None
         f = str(path)
-        known = {"layer", "extends", "description", "modules", "wire", "suppress", "inhibit", "reset"}
+        known = {"layer", "extends", "description", "priority", "modules", "wire", "suppress", "inhibit", "reset"}
         for k in data:
             if k not in known:
                 raise ConfigError(f"unknown key {k!r}; expected one of {sorted(known)}", file=f, entry=k)
@@ -298,7 +302,8 @@ class _Builder:
             raise ConfigError(f"layer name {layer!r} is used twice", file=f, entry="layer")
         self.layers.append(layer)
         self.files.append(f)
-        self._modules(data.get("modules", {}), layer, f)
+        priority = self._priority(data.get("priority", "normal"), f, "priority")
+        self._modules(data.get("modules", {}), layer, priority, f)
         for i, w in enumerate(self._tables(data, "wire", f)):
             self._wire(w, f, f"wire[{i}]")
         for i, s in enumerate(self._tables(data, "suppress", f)):
@@ -315,7 +320,13 @@ class _Builder:
             raise ConfigError(f"{key} must be an array of tables ([[{key}]])", file=f, entry=key)
         return v
 
-    def _modules(self, mods: Any, layer: str, f: str) -> None:
+    @staticmethod
+    def _priority(v: Any, f: str, entry: str) -> str:
+        if v not in PRIORITIES:
+            raise ConfigError(f"priority {v!r}: expected one of {', '.join(PRIORITIES)}", file=f, entry=entry)
+        return str(v)
+
+    def _modules(self, mods: Any, layer: str, priority: str, f: str) -> None:
         if not isinstance(mods, dict):
             raise ConfigError("modules must be a table of [modules.NAME]", file=f, entry="modules")
         for name, spec in mods.items():
@@ -334,8 +345,8 @@ class _Builder:
                     entry=entry,
                 )
             for k in spec:
-                if k not in ("node", "params", "host", "restart"):
-                    raise ConfigError(f"unknown key {k!r} (node, params, host, restart)", file=f, entry=entry)
+                if k not in ("node", "params", "host", "restart", "priority"):
+                    raise ConfigError(f"unknown key {k!r} (node, params, host, restart, priority)", file=f, entry=entry)
             node = spec.get("node", name)
             if not isinstance(node, str):
                 raise ConfigError("node must be a node name", file=f, entry=f"{entry}.node")
@@ -362,7 +373,8 @@ class _Builder:
                     file=f,
                     entry=f"{entry}.restart",
                 )
-            self.modules[name] = ModuleSpec(name, node, cls, dict(params), host, layer, f, restart)
+            prio = self._priority(spec.get("priority", priority), f, f"{entry}.priority")
+            self.modules[name] = ModuleSpec(name, node, cls, dict(params), host, layer, f, restart, prio)
 
     def _port(self, ref: Any, direction: str, f: str, entry: str) -> tuple[str, type[Message]]:
         if not isinstance(ref, str) or ref.count(".") != 1:

@@ -4,7 +4,10 @@ liveliness, heartbeats, the CLI's ps/kill/echo, and bad input."""
 from __future__ import annotations
 
 import math
+import os
 import signal
+import subprocess
+import sys
 import threading
 import time
 
@@ -227,3 +230,38 @@ def test_wait_subscribed_tells_when_a_put_will_be_heard(router: Procs, bus: Bus)
     assert not bus.wait_subscribed(key, 0.2)
     router.start("node", "runaway", "--system", "level0", "--clock", "wall")
     assert bus.wait_subscribed(keys.out("robot", "feelforce", "force"), 15)  # RUNAWAY's input
+
+
+def _rt_permitted() -> bool:
+    probe = "import os; os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(10))"
+    return subprocess.run([sys.executable, "-c", probe], capture_output=True).returncode == 0
+
+
+def test_level0_and_the_mediator_run_realtime_the_layers_above_do_not(router: Procs, bus: Bus) -> None:
+    """Level 0's layer file asks for real-time priority: its module and the mediator run SCHED_FIFO, with
+    every thread (Zenoh's too), and say so in `subsume ps`; WANDER's layer does not ask;
+    SUBSUME_REALTIME=off turns it off. Where the OS refuses, the process says how to grant it and runs on."""
+    runaway = router.start("node", "runaway", "--system", "wander", "--clock", "wall", capture=True)
+    router.start("mediator", "--system", "wander", "--clock", "wall")
+    wander = router.start("node", "wander", "--system", "wander", "--clock", "wall")
+    turn = router.start("node", "turn", "--system", "wander", "--clock", "wall", env={"SUBSUME_REALTIME": "off"})
+    for name in ("runaway", "mediator@robot", "wander", "turn"):
+        assert wait_for_status(bus, name, lambda s: True, timeout=15.0), name
+    r = router.run("ps")
+    prio = {ln.split()[0]: ln.split()[4:6] for ln in r.stdout.splitlines()[1:] if ln.strip()}
+    fifo = os.SCHED_FIFO
+    if _rt_permitted():
+        assert prio["runaway"] == prio["mediator@robot"] == ["rt", "10"], r.stdout
+        threads = os.listdir(f"/proc/{runaway.pid}/task")
+        assert len(threads) > 3 and all(os.sched_getscheduler(int(t)) == fifo for t in threads)
+    else:
+        assert prio["runaway"][0] == "-", r.stdout
+        router.stop(runaway)
+        assert b"cannot run at real-time priority" in runaway.stderr.read()  # type: ignore[union-attr]
+    assert prio["wander"][0] == prio["turn"][0] == "-", r.stdout
+    assert os.sched_getscheduler(wander.pid) != fifo and os.sched_getscheduler(turn.pid) != fifo
+
+
+def test_a_bad_realtime_setting_exits_2_naming_it(procs: Procs) -> None:
+    r = procs.run("node", "runaway", "--system", "level0", env={"SUBSUME_REALTIME": "urgent"})
+    assert r.returncode == 2 and "SUBSUME_REALTIME" in r.stderr and "'urgent'" in r.stderr, r.stderr

@@ -89,6 +89,8 @@ CASES = {
     "bad param": ("[modules.wander]\nparams = { perod = 3 }", "modules.wander.params", "no parameter 'perod'"),
     "bad param type": ('[modules.wander]\nparams = { period = "soon" }', "modules.wander.params", "not a valid float"),
     "unknown key": ("wires = []", "wires", "unknown key"),
+    "bad layer priority": ('priority = "urgent"', "priority", "expected one of normal, realtime"),
+    "bad module priority": ("[modules.wander]\npriority = 1", "modules.wander.priority", "expected one of normal"),
 }
 
 
@@ -184,3 +186,21 @@ def test_graph_draws_s_and_i_nodes(tmp_path: Path) -> None:
     assert out.startswith("<svg") and out.count(">S<") == 2 and out.count(">I<") == 1
     for m in ("feelforce", "pathplan", "whenlook"):
         assert f">{m}<" in out
+
+
+def test_level0_asks_for_realtime_and_a_module_may_say_otherwise(tmp_path: Path) -> None:
+    s = wiring.load("explore")
+    rt = {m for m, spec in s.modules.items() if spec.priority == "realtime"}
+    assert rt == {"feelforce", "runaway", "collide", "turn", "forward"}
+    write(
+        tmp_path,
+        "base",
+        'priority = "realtime"\n' + BASE.replace("[modules.turn]", '[modules.turn]\npriority = "normal"'),
+    )
+    top = write(tmp_path, "top", 'layer = "top"\nextends = "base"\n[modules.wander]\n')
+    mods = wiring.load(str(top)).modules
+    assert (mods["feelforce"].priority, mods["turn"].priority, mods["wander"].priority) == (
+        "realtime",
+        "normal",
+        "normal",
+    )

@@ -22,6 +22,13 @@ ZenohConfig = Annotated[
     typer.Option("--zenoh-config", envvar=config.ENV_CONFIG, help="Zenoh JSON5 config file (see deploy/)."),
 ]
 Mode = Annotated[str | None, typer.Option("--mode", help="Zenoh mode: peer, client or router.")]
+Realtime = Annotated[
+    bool,
+    typer.Option(
+        "--realtime/--no-realtime",
+        help="Level 0, the mediator and a motor base's adapter run SCHED_FIFO where the OS permits.",
+    ),
+]
 Connect = Annotated[
     list[str] | None, typer.Option("--connect", "-e", help="Zenoh endpoint to connect to (repeatable).")
 ]

@@ -87,7 +87,8 @@ def _fmt_age(started: float) -> str:
 
 def render_ps(procs: dict[str, ProcInfo]) -> str:
     lines = [
-        f"{'MODULE':<18} {'NODE':<10} {'HOST':<14} {'PID':>7} {'UPTIME':>8} {'IN':>7} {'OUT':>7} {'DROPS':>6}  STATE"
+        f"{'MODULE':<18} {'NODE':<10} {'HOST':<14} {'PID':>7} {'PRIO':>5} {'UPTIME':>8} {'IN':>7} {'OUT':>7} "
+        f"{'DROPS':>6}  STATE"
     ]
     for name in sorted(procs):
         p = procs[name]
@@ -95,7 +96,7 @@ def render_ps(procs: dict[str, ProcInfo]) -> str:
         if st is None:
             # alive on the bus but silent: frozen (SIGSTOP) or its loop is stuck
             state = "STALE (alive, no heartbeat)" if p.alive else "gone"
-            lines.append(f"{name:<18} {'?':<10} {'?':<14} {'?':>7} {'?':>8} {'':>23}  {state}")
+            lines.append(f"{name:<18} {'?':<10} {'?':<14} {'?':>7} {'?':>5} {'?':>8} {'':>23}  {state}")
             continue
         c = st.counters
         state = st.state
@@ -104,7 +105,7 @@ def render_ps(procs: dict[str, ProcInfo]) -> str:
         elif p.stale:
             state = f"STALE ({state})"
         lines.append(
-            f"{name:<18} {st.node:<10} {st.host[:14]:<14} {st.pid:>7} {_fmt_age(st.started):>8} "
+            f"{name:<18} {st.node:<10} {st.host[:14]:<14} {st.pid:>7} {st.sched or '-':>5} {_fmt_age(st.started):>8} "
             f"{int(c.get('in', 0)):>7} {int(c.get('out', 0)):>7} {int(c.get('drops', 0)):>6}  {state}"
         )
     return "\n".join(lines)
@@ -148,7 +149,7 @@ def ps(
     connect: Connect = None,
     listen: Listen = None,
 ) -> None:
-    """List the modules alive on the bus: host, pid, uptime, messages in/out, drops, state; stale ones too."""
+    """List the modules alive on the bus: host, pid, priority, uptime, messages in/out, drops, state; stale ones too."""
     bus = _client(zenoh_config, mode, connect, listen)
     try:
         while True:

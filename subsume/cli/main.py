@@ -7,7 +7,7 @@ from typing import Annotated
 import typer
 
 from . import chaos, emulate, inspect, processes, systems, up
-from .common import Connect, Listen, Mode, Robot, ZenohConfig, errors, settings
+from .common import Connect, Listen, Mode, Realtime, Robot, ZenohConfig, errors, settings
 
 app = typer.Typer(
     name="subsume",
@@ -55,6 +55,7 @@ def sim_run(
     track: Annotated[str | None, typer.Option("--track", help="Keep the ground-truth track (JSON) here.")] = None,
     port: Annotated[int, typer.Option("--router-port", help="Port of the embedded router; 0 picks a free one.")] = 0,
     logs: Annotated[str | None, typer.Option("--logs", help="Write each process's log to DIR/<name>.log.")] = None,
+    realtime: Realtime = True,
     robot: Robot = "robot",
     zenoh_config: ZenohConfig = None,
     mode: Mode = None,
@@ -80,6 +81,7 @@ def sim_run(
         track=track,
         noise=noise,
         log_dir=logs,
+        realtime=realtime,
     )
     rep = up.run_sim(opts, settings(zenoh_config, mode, connect, listen), report, plot)
     keys = (

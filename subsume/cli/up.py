@@ -24,7 +24,7 @@ from typing import Annotated, Any
 
 import typer
 
-from .. import wiring
+from .. import realtime, wiring
 from ..bus import config as busconfig
 from ..bus import keys
 from ..bus.config import BusSettings
@@ -40,6 +40,7 @@ from .common import (
     HwSetting,
     Listen,
     Mode,
+    Realtime,
     Robot,
     ZenohConfig,
     errors,
@@ -96,6 +97,7 @@ class Options:
     attach: bool = False
     hw_config: str | None = None
     hw_args: list[str] = field(default_factory=list)  # --hw KEY=VALUE for the adapter
+    realtime: bool = True  # False: every process at normal priority (subsume.realtime)
 
 
 class Stack:
@@ -127,6 +129,9 @@ class Stack:
                 )
             self.settings.connect = [f"tcp/127.0.0.1:{opts.port}"]
         env = {"SUBSUME_CLOCK": opts.clock}
+        if not opts.realtime:
+            env[realtime.ENV] = "off"
+        realtime.wanted({**os.environ, **env})  # a bad SUBSUME_REALTIME fails here, not in every process
         self.launcher = Launcher(self.settings, opts.robot, log_dir=opts.log_dir, env=env)
         self.bus: Any = None
         self.stopping = threading.Event()
@@ -351,6 +356,7 @@ def up(
             "--restart", help="Restart policy for every module: never, on-failure, always (default: the system file's)."
         ),
     ] = None,
+    realtime_: Realtime = True,
     robot: Robot = "robot",
     zenoh_config: ZenohConfig = None,
     mode: Mode = None,
@@ -369,6 +375,7 @@ def up(
         raise typer.BadParameter(f"expected one of {', '.join(wiring.RESTART_POLICIES)}", param_hint="--restart")
     opts = Options(system, robot, host or [], router, port, backend, world, seed, speed, log_dir=logs, attach=attach)
     opts.hw_config, opts.hw_args = hw_config, hw_args(port_, can_interface, channel, hw)
+    opts.realtime = realtime_
     below = wiring.below_file(system) if attach else None
     stack = Stack(opts, settings(zenoh_config, mode, connect, listen))
     stop = threading.Event()
