@@ -31,10 +31,10 @@ class Children:
         self.env = {**os.environ, **env, "PYTHONPATH": str(ROOT), "SUBSUME_LOG": "WARNING"}
         self.procs: list[subprocess.Popen[bytes]] = []
 
-    def start(self, argv: Sequence[str]) -> subprocess.Popen[bytes]:
+    def start(self, argv: Sequence[str], env: dict[str, str] | None = None) -> subprocess.Popen[bytes]:
         p = subprocess.Popen(
             list(argv),
-            env=self.env,
+            env={**self.env, **(env or {})},
             stdin=subprocess.DEVNULL,
             stdout=subprocess.DEVNULL,
             stderr=subprocess.DEVNULL,

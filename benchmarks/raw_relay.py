@@ -1,6 +1,8 @@
 """The baseline: a raw zenoh-python relay, put→callback→put, with the same session config as subsume's.
 
 Usage: python raw_relay.py IN_KEY OUT_KEY   (bus settings from the SUBSUME_ZENOH_* environment)
+
+RAW_RELAY_REALTIME=1: at the real-time priority subsume gives level 0 (for a baseline of the reflex).
 """
 
 from __future__ import annotations
@@ -17,6 +19,10 @@ from subsume.bus import config
 
 def main() -> None:
     src, dst = sys.argv[1], sys.argv[2]
+    if os.environ.get("RAW_RELAY_REALTIME"):
+        from subsume import realtime
+
+        realtime.enter("raw relay")  # before the session opens, so that Zenoh's threads inherit it
     session = zenoh.open(config.build(config.resolve()))
     pub = session.declare_publisher(dst)
 

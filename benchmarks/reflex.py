@@ -6,7 +6,9 @@ Zenoh through 5 relay processes in the same run, interleaved frame by frame.
     python benchmarks/reflex.py [--frames 1000]
 
 The benchmark plays the robot: it publishes sonar frames at 20 Hz with an obstacle 0.2 m ahead (so
-RUNAWAY fires on every frame) and listens to TURN's motor output.
+RUNAWAY fires on every frame) and listens to TURN's motor output. As ``subsume up`` runs them, level 0's
+modules and the mediator run at real-time priority (subsume.realtime); so do this process, as a motor
+base's adapter would, and the five raw relays. ``--no-realtime`` runs everything at normal priority.
 
 About 5 % of frames get no answer within 25 ms, in runs of 10: each time AVOID sends a heading (on
 WANDER's new heading, every 10 s), it suppresses RUNAWAY's heading into TURN for its time constant,
@@ -17,6 +19,7 @@ from __future__ import annotations
 
 import argparse
 import math
+import os
 import sys
 import threading
 import time
@@ -25,7 +28,7 @@ from pathlib import Path
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
 from benchmarks.common import RESULTS, bus_with_router, histogram, line, wait_tokens
-from subsume import wiring
+from subsume import realtime, wiring
 from subsume.bus import keys
 from subsume.bus.messages import Header, Odometry, Sonar, encode
 
@@ -35,7 +38,13 @@ SYSTEM = "explore"
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--frames", type=int, default=1000, help="frames timed (p99 needs many)")
+    ap.add_argument(
+        "--realtime", action=argparse.BooleanOptionalAction, default=True, help="level 0 at SCHED_FIFO, as deployed"
+    )
     args = ap.parse_args()
+    if not args.realtime:
+        os.environ[realtime.ENV] = "off"  # for this process and every child
+    sched = realtime.enter("reflex bench (the robot)") or "normal"  # before its bus session opens
     system = wiring.load(SYSTEM)
     modules = [m for m in system.modules if m != wiring.ROBOT]
     with bus_with_router("peer") as (kids, bus, _):
@@ -44,7 +53,8 @@ def main() -> None:
             kids.procs_("node", m, "--system", SYSTEM, "--clock", "wall")
         raw = [f"bench/raw/{i}" for i in range(6)]
         for i in range(5):
-            kids.start([sys.executable, str(Path(__file__).parent / "raw_relay.py"), raw[i], raw[i + 1]])
+            relay = [sys.executable, str(Path(__file__).parent / "raw_relay.py"), raw[i], raw[i + 1]]
+            kids.start(relay, env={"RAW_RELAY_REALTIME": "1"})
         wait_tokens(bus, keys.alive("robot"), len(modules) + 1)
         time.sleep(1.0)  # warm-up: peer links form
 
@@ -83,6 +93,7 @@ def main() -> None:
             if k == 39:
                 lat["reflex"].clear()
                 lat["raw"].clear()  # the first 2 s are warm-up
+    print(f"priority of level 0, the mediator, the robot and the raw relays: {sched}")
     print(line(f"raw zenoh, 5 hops, 20 Hz, beside {len(modules) + 1} processes", lat["raw"]))
     print(line("reflex: sonar -> motor command, 5 hops", lat["reflex"], lat["raw"]))
     print(f"frames answered: reflex {len(lat['reflex'])}/{args.frames}, raw {len(lat['raw'])}/{args.frames}")
