@@ -19,9 +19,9 @@ from subsume.bus.messages import Clock, Force, Header, Heading, Signal, encode
 from subsume.bus.session import Bus
 
 
-def publish(bus: Bus, key: str, msgs: list[bytes]) -> None:
+def publish(bus: Bus, key: str, msgs: list[bytes], *, block: bool = False) -> None:
     for m in msgs:
-        bus.put(key, m)
+        bus.put(key, m, block=block)
 
 
 def wait_alive(bus: Bus, name: str, timeout: float = 15.0) -> bool:
@@ -139,8 +139,9 @@ def test_malformed_input_is_a_counted_drop_and_the_process_lives(router: Procs, 
         msgpack.packb({"kind": "force"}),
         b"\x00" * 70000,
     ]
-    publish(bus, src, bad)
-    assert wait_for_status(bus, "runaway", lambda s: s.counters["drops"] >= len(bad))
+    publish(bus, src, bad, block=True)  # DROP congestion control (the default) may lose one on a busy host
+    counted = wait_for_status(bus, "runaway", lambda s: s.counters["drops"] >= len(bad))
+    assert counted, router.run("ps", "-c", "runaway").stdout  # its counters, to see which went missing
     until_heading(seq)
     assert p.poll() is None
 
