@@ -25,8 +25,8 @@ def draw(ax: Any, world: World, track: dict[str, Any], title: str = "") -> None:
         ax.plot(xs, ys, color="tab:blue", lw=0.9)
         ax.plot(xs[0], ys[0], marker="o", ms=8, mfc="white", mec="tab:blue", mew=2)
         ax.plot(xs[-1], ys[-1], marker="s", ms=5, color="tab:blue")
-    for _, cx, cy in track.get("collision_events", []):
-        ax.plot(cx, cy, marker="x", color="red", ms=9, mew=2)
+    for event in track.get("collision_events", []):
+        ax.plot(event[1], event[2], marker="x", color="red", ms=9, mew=2)
     x0, y0, x1, y1 = world.bounds()
     ax.set_xlim(x0 - 0.5, x1 + 0.5)
     ax.set_ylim(y0 - 0.5, y1 + 0.5)

@@ -3,6 +3,10 @@
 Report fields:
 
 - ``collisions``: contacts of the robot with a wall or obstacle that began during the run;
+- ``collisions_by_kind``: the same split by who hit what (``sim.simulator.COLLISION_KINDS``):
+  ``static`` (a wall or furniture), ``robot_into_mover``, ``mover_fled`` (a mover caught the robot
+  while it was getting away) and ``mover_hit`` (a mover hit a robot that was not getting away);
+- ``longest_stall_s``: the longest time the robot's centre stayed within 0.1 m of one spot;
 - ``min_clearance_m``: the smallest distance between the robot's surface and anything, over the run;
 - ``path_length_m``: ground-truth distance travelled;
 - ``rooms_visited``: rooms (named polygons of the world) the robot's centre entered, in order of visit;
@@ -19,6 +23,7 @@ from typing import Any
 
 import numpy as np
 
+from .simulator import COLLISION_KINDS, STATIC
 from .world import World
 
 
@@ -47,6 +52,24 @@ def coverage(world: World, xs: np.ndarray, ys: np.ndarray, cell: float = 0.25, r
     return float(seen.mean())
 
 
+STALL_RADIUS = 0.1  # [m]
+
+
+def longest_stall(ts: np.ndarray, xs: np.ndarray, ys: np.ndarray, radius: float = STALL_RADIUS) -> float:
+    """The longest time without ``radius`` of progress: a stall ends when the robot gets that far
+    from where it began."""
+    best = 0.0
+    if len(ts) == 0:
+        return best
+    i = 0
+    r2 = radius * radius
+    for j in range(1, len(ts)):
+        if (xs[j] - xs[i]) ** 2 + (ys[j] - ys[i]) ** 2 > r2:
+            best = max(best, float(ts[j - 1] - ts[i]))
+            i = j
+    return max(best, float(ts[-1] - ts[i]))
+
+
 def score(world: World, track: dict[str, Any]) -> dict[str, Any]:
     xs = np.asarray(track.get("x", []), dtype=float)
     ys = np.asarray(track.get("y", []), dtype=float)
@@ -63,9 +86,16 @@ def score(world: World, track: dict[str, Any]) -> dict[str, Any]:
                 passages[d.name] = passages.get(d.name, 0) + 1
     path = float(np.hypot(np.diff(xs), np.diff(ys)).sum()) if len(xs) > 1 else 0.0
     clear = track.get("clearance", [])
+    kinds = dict.fromkeys(COLLISION_KINDS, 0)
+    for event in track.get("collision_events", []):
+        kind = event[3] if len(event) > 3 else STATIC
+        kinds[kind] = kinds.get(kind, 0) + 1
+    ts = np.asarray(track.get("t", []), dtype=float)
     return {
         "world": world.name,
         "collisions": int(track.get("collisions", 0)),
+        "collisions_by_kind": kinds,
+        "longest_stall_s": round(longest_stall(ts, xs, ys), 2) if len(ts) == len(xs) else math.nan,
         "min_clearance_m": round(float(min(clear)), 4) if clear else math.nan,
         "path_length_m": round(path, 3),
         "rooms_visited": rooms,

@@ -5,7 +5,8 @@ commands it with :meth:`command` and advances it with :meth:`step`.
 
 The robot is a round differential-drive base. Its wheels are velocity-controlled with acceleration
 limits; pymunk resolves contacts, and any contact of the robot with a wall or obstacle that begins is
-counted as one collision.
+counted as one collision, of one of the kinds in ``COLLISION_KINDS``: with a mover, the blame goes
+by who was closing on whom along the line between them.
 """
 
 from __future__ import annotations
@@ -21,6 +22,11 @@ from .readings import Readings
 from .world import World
 
 ROBOT_T, WALL_T, MOVER_T = 1, 2, 3
+# collision kinds: into a wall or furniture; into a mover; hit by a mover while getting away (at
+# least FLEE_SPEED away from it over the last FLEE_WINDOW) or while not (the failure that counts)
+STATIC, ROBOT_INTO_MOVER, MOVER_INTO_FLEEING, MOVER_INTO_STILL = "static", "robot_into_mover", "mover_fled", "mover_hit"
+COLLISION_KINDS = (STATIC, ROBOT_INTO_MOVER, MOVER_INTO_FLEEING, MOVER_INTO_STILL)
+FLEE_WINDOW, FLEE_SPEED = 0.5, 0.05  # [s], [m/s]
 WALL_THICKNESS = 0.1  # [m]
 
 
@@ -47,7 +53,7 @@ class Track:
     y: list[float] = field(default_factory=list)
     theta: list[float] = field(default_factory=list)
     clearance: list[float] = field(default_factory=list)
-    collisions: list[tuple[float, float, float]] = field(default_factory=list)  # t, x, y
+    collisions: list[tuple[float, float, float, str]] = field(default_factory=list)  # t, x, y, kind
 
 
 class Simulator:
@@ -111,8 +117,29 @@ class Simulator:
         if self.contacts == 0:
             self.collisions += 1
             p = self.body.position
-            self.track.collisions.append((self.t, p.x, p.y))
+            other = next((s for s in arbiter.shapes if s is not self.shape), None)
+            kind = STATIC
+            if other is not None and other.collision_type == MOVER_T and other.body is not None:
+                kind = self._blame(other.body)
+            self.track.collisions.append((self.t, p.x, p.y, kind))
         self.contacts += 1
+
+    def _blame(self, body: pymunk.Body) -> str:
+        """Who ran into whom: the robot's mean velocity over the last half second (ground truth)
+        against the mover's, along the line between them."""
+        p = self.body.position
+        ux, uy = p.x - body.position.x, p.y - body.position.y  # from the mover to the robot
+        n = math.hypot(ux, uy) or 1.0
+        ux, uy = ux / n, uy / n
+        tr = self.track
+        k = next((i for i in range(len(tr.t) - 1, -1, -1) if self.t - tr.t[i] >= FLEE_WINDOW), 0)
+        dt = self.t - tr.t[k] if tr.t else 0.0
+        rvx, rvy = ((p.x - tr.x[k]) / dt, (p.y - tr.y[k]) / dt) if dt > 0 else (0.0, 0.0)
+        away = rvx * ux + rvy * uy  # the robot's speed away from the mover
+        closing = body.velocity.x * ux + body.velocity.y * uy  # the mover's speed towards the robot
+        if -away > closing:
+            return ROBOT_INTO_MOVER
+        return MOVER_INTO_FLEEING if away >= FLEE_SPEED else MOVER_INTO_STILL
 
     def _separate(self, arbiter: pymunk.Arbiter, space: pymunk.Space, data: object) -> None:
         self.contacts = max(0, self.contacts - 1)

@@ -102,6 +102,92 @@ def sim_run(
         typer.echo(f"plot:   {plot}")
 
 
+@sim_app.command("gen")
+@errors
+def sim_gen(
+    seed: Annotated[int, typer.Option("--seed", help="The same seed gives the same world.")] = 0,
+    kind: Annotated[str, typer.Option("--kind", help="rooms, clutter, corridors or mixed.")] = "mixed",
+    out: Annotated[str, typer.Option("--out", "-o", help="Write the world file here (TOML).")] = "world.toml",
+    plot: Annotated[str | None, typer.Option("--plot", help="Also draw it here (PNG).")] = None,
+) -> None:
+    """Generate a valid floor plan: rooms, doors anywhere along walls, corridors with bends, crates,
+    pillars and movers; every room reachable, the start free."""
+    from pathlib import Path
+
+    from ..sim import gen
+    from ..sim import world as worlds
+
+    data = gen.generate(seed, kind)
+    Path(out).write_text(gen.to_toml(data))
+    w = worlds.load(out)
+    typer.echo(f"{out}: {w.description}")
+    if plot:
+        from ..sim import plot as simplot
+
+        simplot.save(plot, [(w, {}, w.name)])
+        typer.echo(f"plot: {plot}")
+
+
+@sim_app.command("bench")
+@errors
+def sim_bench(
+    systems_: Annotated[str, typer.Option("--systems", help="Comma-separated systems.")] = "explore,doors",
+    n_worlds: Annotated[int, typer.Option("--worlds", help="How many generated worlds.")] = 100,
+    seed: Annotated[int, typer.Option("--seed", help="Seed of the first world.")] = 1,
+    kinds: Annotated[str, typer.Option("--kinds", help="World kinds, in turn.")] = "rooms,clutter,corridors,mixed",
+    duration: Annotated[float, typer.Option("--duration", "-d", help="Sim seconds per run.")] = 600.0,
+    lockstep: Annotated[
+        bool, typer.Option("--lockstep/--processes", help="One process, no latency; or every module a process.")
+    ] = False,
+    jobs: Annotated[int, typer.Option("--jobs", "-j", help="Runs at once (default: cores; 1 with --processes).")] = 0,
+    speed: Annotated[float, typer.Option("--speed", help="With --processes: sim seconds per wall second.")] = 8.0,
+    out: Annotated[str, typer.Option("--out", "-o", help="Results folder (resumed if it holds runs).")] = "bench-out",
+    worst: Annotated[int, typer.Option("--worst", help="Runs on the contact sheet.")] = 8,
+    check: Annotated[
+        bool, typer.Option("--check", help="Exit 1 unless 0 static collisions and no stall over 60 s.")
+    ] = False,
+) -> None:
+    """Run control systems in generated worlds nobody tuned them to: collisions by kind, stalls,
+    rooms reached, coverage; a table, a summary and a contact sheet of the worst runs."""
+    import os
+    from pathlib import Path
+
+    from .. import robustness, wiring
+    from ..sim import gen
+
+    names = [s for s in systems_.split(",") if s]
+    for name in names:
+        wiring.load(name)  # a wrong system fails before anything runs
+    kind_list = [k for k in kinds.split(",") if k]
+    for k in kind_list:
+        if k not in gen.KINDS:
+            raise typer.BadParameter(f"unknown kind {k!r}; expected {', '.join(gen.KINDS)}", param_hint="--kinds")
+    if n_worlds < 1 or not duration > 0:
+        raise typer.BadParameter("--worlds and --duration must be > 0")
+    mode = "lockstep" if lockstep else "processes"
+    workers = jobs or ((os.cpu_count() or 1) if lockstep else 1)
+    root = Path(out)
+    root.mkdir(parents=True, exist_ok=True)
+    made = robustness.make_worlds(root, n_worlds, seed, kind_list)
+    todo = [robustness.Job(s, path, kind, wseed, duration, mode, speed) for path, kind, wseed in made for s in names]
+    typer.echo(f"{len(todo)} runs ({mode}, {workers} at once, {duration:g} sim-s each) into {root}/")
+    with typer.progressbar(length=len(todo), label="runs") as bar:
+        rows = robustness.bench(todo, root, workers, on_done=lambda _row: bar.update(1))
+    summary = robustness.write(rows, root, worst)
+    typer.echo(robustness.format_summary(summary))
+    typer.echo(f"table: {root}/runs.csv  summary: {root}/summary.json  worst runs: {root}/worst.png")
+    for row in rows:
+        if "error" in row:
+            typer.echo(f"failed: {row['key']}: {row['error']}", err=True)
+    if check:
+        bad = [
+            s for s, v in summary.items() if v["static_collisions"] or v["runs_stalled_over_limit"] or v["failed_runs"]
+        ]
+        if bad:
+            typer.echo(f"check failed for {', '.join(bad)}", err=True)
+            raise typer.Exit(1)
+
+
 @sim_app.command("view")
 @errors
 def sim_view(

@@ -1,0 +1,312 @@
+"""The robustness benchmark: control systems run in generated worlds nobody tuned them to.
+
+Each run is one system in one generated world (``sim.gen``) for a duration, scored from ground truth:
+collisions by kind, the longest stall, rooms and doors reached, coverage. ``lockstep`` runs the same
+modules, wiring and mediation in one process (fast, no latency: the wide sweep); ``processes`` runs
+``subsume sim run``, every module its own process on Zenoh, one run at a time (latency is part of
+why a robot gets hit). Results are appended to ``runs.jsonl`` as each run ends, so an interrupted
+bench resumes where it stopped; the table (CSV and JSON), the summary and a contact sheet of the
+worst runs are written from all runs kept.
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+import math
+import os
+import subprocess
+import sys
+import tempfile
+from collections.abc import Callable, Iterable
+from concurrent.futures import ProcessPoolExecutor, as_completed
+from dataclasses import asdict, dataclass
+from pathlib import Path
+from typing import Any
+
+from .sim import gen
+from .sim import world as worlds
+
+MODES = ("lockstep", "processes")
+TRACK_STEP = 0.25  # [s] between the points of a track kept for the contact sheet
+
+
+@dataclass(frozen=True)
+class Job:
+    system: str
+    world: str  # path of the generated world file
+    kind: str
+    seed: int
+    duration: float
+    mode: str = "lockstep"
+    speed: float = 8.0
+
+    @property
+    def key(self) -> str:
+        return f"{self.mode}:{self.system}:{Path(self.world).stem}:{self.seed}:{self.duration:g}"
+
+
+def make_worlds(out: Path, count: int, seed: int, kinds: Iterable[str]) -> list[tuple[str, str, int]]:
+    """Generate ``count`` worlds into ``out/worlds`` (kinds in turn), or keep the ones already there."""
+    kinds = list(kinds)
+    d = out / "worlds"
+    d.mkdir(parents=True, exist_ok=True)
+    made = []
+    for i in range(count):
+        kind, s = kinds[i % len(kinds)], seed + i
+        path = d / f"gen-{kind}-{s}.toml"
+        if not path.is_file():
+            path.write_text(gen.to_toml(gen.generate(s, kind)))
+        made.append((str(path), kind, s))
+    return made
+
+
+def run_lockstep(job: Job) -> tuple[dict[str, Any], dict[str, Any]]:
+    from . import wiring
+    from .hardware.simbase import sim_base
+    from .lockstep import Lockstep
+    from .sim import score
+
+    w = worlds.load(job.world)
+    L = Lockstep(wiring.load(job.system), sim_base(w, seed=job.seed))
+    L.run(job.duration)
+    sim = L.base.sim
+    tr = sim.track
+    track = {
+        "t": tr.t,
+        "x": tr.x,
+        "y": tr.y,
+        "clearance": tr.clearance,
+        "collisions": sim.collisions,
+        "collision_events": tr.collisions,
+        "sim_time": sim.t,
+    }
+    return score.score(w, track), track
+
+
+def run_processes(job: Job) -> tuple[dict[str, Any], dict[str, Any]]:
+    """``subsume sim run`` in a child process (its own router on a free port), scored the same way."""
+    with tempfile.TemporaryDirectory(prefix="subsume-bench-") as d:
+        rep_path, track_path = Path(d) / "report.json", Path(d) / "track.json"
+        cmd = [
+            sys.executable,
+            "-m",
+            "subsume",
+            "sim",
+            "run",
+            "--system",
+            job.system,
+            "--world",
+            job.world,
+            "--duration",
+            str(job.duration),
+            "--seed",
+            str(job.seed),
+            "--speed",
+            str(job.speed),
+            "--report",
+            str(rep_path),
+            "--plot",
+            "",
+            "--track",
+            str(track_path),
+        ]
+        env = {k: v for k, v in os.environ.items() if not k.startswith("SUBSUME_ZENOH")}
+        r = subprocess.run(
+            cmd, env=env, capture_output=True, text=True, timeout=job.duration / job.speed * 3 + 120, check=False
+        )
+        if r.returncode != 0 or not rep_path.is_file():
+            raise RuntimeError(f"sim run failed (exit {r.returncode}): {r.stderr.strip()[-600:]}")
+        return json.loads(rep_path.read_text()), json.loads(track_path.read_text())
+
+
+def run_job(job: Job) -> dict[str, Any]:
+    """One run, as the row the table keeps (with a thinned track for the contact sheet)."""
+    try:
+        rep, track = (run_lockstep if job.mode == "lockstep" else run_processes)(job)
+    except Exception as err:  # a failed run is a row that says why, not the end of the bench
+        return {**asdict(job), "key": job.key, "error": f"{type(err).__name__}: {err}"}
+    step = max(1, round(TRACK_STEP / 0.05))
+    return {
+        **asdict(job),
+        "key": job.key,
+        "rooms_in_world": len({r.name for r in worlds.load(job.world).rooms}),
+        **{k: rep[k] for k in ROW_FIELDS if k in rep},
+        "track": {
+            "x": [round(v, 3) for v in track["x"][::step]],
+            "y": [round(v, 3) for v in track["y"][::step]],
+            "collision_events": track.get("collision_events", []),
+        },
+    }
+
+
+ROW_FIELDS = (
+    "collisions",
+    "collisions_by_kind",
+    "longest_stall_s",
+    "rooms_visited",
+    "door_passages",
+    "coverage",
+    "path_length_m",
+    "min_clearance_m",
+)
+
+
+def load_done(path: Path) -> dict[str, dict[str, Any]]:
+    done: dict[str, dict[str, Any]] = {}
+    if path.is_file():
+        for line in path.read_text().splitlines():
+            try:
+                row = json.loads(line)
+            except json.JSONDecodeError:
+                continue  # a line cut short by a kill: that run is done again
+            if "error" not in row:
+                done[row["key"]] = row
+    return done
+
+
+def bench(
+    jobs: list[Job], out: Path, workers: int, on_done: Callable[[dict[str, Any]], None] | None = None
+) -> list[dict[str, Any]]:
+    """Run every job not already in ``out/runs.jsonl``; return all rows for these jobs."""
+    log = out / "runs.jsonl"
+    done = load_done(log)
+    todo = [j for j in jobs if j.key not in done]
+    rows = {k: v for k, v in done.items() if k in {j.key for j in jobs}}
+    for row in rows.values():
+        if on_done:
+            on_done(row)
+    with log.open("a") as f:
+
+        def keep(row: dict[str, Any]) -> None:
+            f.write(json.dumps(row) + "\n")
+            f.flush()
+            rows[row["key"]] = row
+            if on_done:
+                on_done(row)
+
+        if workers <= 1 or len(todo) <= 1:
+            for j in todo:
+                keep(run_job(j))
+        else:
+            with ProcessPoolExecutor(max_workers=workers) as pool:
+                futures = [pool.submit(run_job, j) for j in todo]
+                for fut in as_completed(futures):
+                    keep(fut.result())
+    return [rows[j.key] for j in jobs if j.key in rows]
+
+
+def kinds_of(row: dict[str, Any]) -> dict[str, int]:
+    return dict(row.get("collisions_by_kind") or {})
+
+
+def summarise(rows: list[dict[str, Any]], stall_limit: float = 60.0) -> dict[str, dict[str, Any]]:
+    """Per system: the issue's targets, as counts over its runs."""
+    out: dict[str, dict[str, Any]] = {}
+    for system in sorted({r["system"] for r in rows}):
+        mine = [r for r in rows if r["system"] == system and "error" not in r]
+        failed = [r for r in rows if r["system"] == system and "error" in r]
+        multi = [r for r in mine if r.get("rooms_in_world", 1) >= 2]
+        stalls = [float(r["longest_stall_s"]) for r in mine]
+        out[system] = {
+            "runs": len(mine),
+            "failed_runs": len(failed),
+            "static_collisions": sum(kinds_of(r).get("static", 0) for r in mine),
+            "hit_while_not_fleeing": sum(kinds_of(r).get("mover_hit", 0) for r in mine),
+            "hit_while_fleeing": sum(kinds_of(r).get("mover_fled", 0) for r in mine),
+            "runs_robot_into_mover": sum(1 for r in mine if kinds_of(r).get("robot_into_mover", 0)),
+            "longest_stall_s": max(stalls, default=0.0),
+            "runs_stalled_over_limit": sum(1 for s in stalls if s > stall_limit),
+            "multi_room_worlds": len(multi),
+            "reached_2_rooms": sum(1 for r in multi if len(r["rooms_visited"]) >= 2),
+            "mean_coverage": round(sum(r["coverage"] for r in mine) / len(mine), 3) if mine else 0.0,
+            "mean_rooms": round(sum(len(r["rooms_visited"]) for r in mine) / len(mine), 2) if mine else 0.0,
+        }
+    return out
+
+
+def badness(row: dict[str, Any], stall_limit: float = 60.0) -> float:
+    """How bad a run is, for picking the worst: static and unfled hits first, then stalls."""
+    if "error" in row:
+        return math.inf
+    k = kinds_of(row)
+    return (
+        1000 * (k.get("static", 0) + k.get("mover_hit", 0))
+        + 100 * k.get("robot_into_mover", 0)
+        + 10 * k.get("mover_fled", 0)
+        + max(0.0, float(row["longest_stall_s"]) - stall_limit / 2) / 10
+        + (2 - min(2, len(row["rooms_visited"]))) * (row.get("rooms_in_world", 1) >= 2)
+    )
+
+
+def write(rows: list[dict[str, Any]], out: Path, worst: int = 8) -> dict[str, dict[str, Any]]:
+    """The table (CSV, JSON), the summary, and the contact sheet of the worst runs."""
+    flat = []
+    for r in rows:
+        row = {k: v for k, v in r.items() if k != "track"}
+        for kind, n in kinds_of(r).items():
+            row[f"collisions_{kind}"] = n
+        row.pop("collisions_by_kind", None)
+        if "rooms_visited" in row:
+            row["rooms_reached"] = len(row["rooms_visited"])
+            row["rooms_visited"] = " ".join(row["rooms_visited"])
+        flat.append(row)
+    (out / "runs.json").write_text(json.dumps(flat, indent=1))
+    if flat:
+        fields = sorted({k for row in flat for k in row}, key=lambda k: (k not in Job.__dataclass_fields__, k))
+        with (out / "runs.csv").open("w", newline="") as f:
+            wr = csv.DictWriter(f, fieldnames=fields)
+            wr.writeheader()
+            wr.writerows(flat)
+    summary = summarise(rows)
+    (out / "summary.json").write_text(json.dumps(summary, indent=2))
+    bad = sorted((r for r in rows if "error" not in r), key=badness, reverse=True)[:worst]
+    if bad:
+        contact_sheet(bad, out / "worst.png")
+    return summary
+
+
+def contact_sheet(rows: list[dict[str, Any]], path: Path, cols: int = 4) -> None:
+    """The runs' Figure-9 plots on one page, red crosses at collisions."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from .sim import plot
+
+    n = len(rows)
+    ncols = min(cols, n)
+    nrows = math.ceil(n / ncols)
+    fig, axes = plt.subplots(nrows, ncols, figsize=(4.2 * ncols, 4.2 * nrows), squeeze=False)
+    for ax in axes.ravel()[n:]:
+        ax.axis("off")
+    for ax, r in zip(axes.ravel(), rows, strict=False):
+        k = kinds_of(r)
+        hits = ", ".join(f"{v} {kind}" for kind, v in k.items() if v) or "no collision"
+        title = (
+            f"{r['system']} · {Path(r['world']).stem}\n{hits} · stall {r['longest_stall_s']:.0f} s · "
+            f"{len(r['rooms_visited'])}/{r.get('rooms_in_world', '?')} rooms"
+        )
+        plot.draw(ax, worlds.load(r["world"]), r["track"], title)
+        ax.title.set_fontsize(8)
+    fig.tight_layout()
+    fig.savefig(path, dpi=90)
+    plt.close(fig)
+
+
+def format_summary(summary: dict[str, dict[str, Any]]) -> str:
+    lines = []
+    for system, s in summary.items():
+        multi = s["multi_room_worlds"]
+        pct = 100.0 * s["reached_2_rooms"] / multi if multi else math.nan
+        runs = s["runs"] or 1
+        lines.append(
+            f"{system:<10} {s['runs']} runs ({s['failed_runs']} failed): static collisions {s['static_collisions']}, "
+            f"hit while not fleeing {s['hit_while_not_fleeing']}, hit while fleeing {s['hit_while_fleeing']}, "
+            f"into a mover in {s['runs_robot_into_mover']} runs ({100.0 * s['runs_robot_into_mover'] / runs:.1f} %); "
+            f"longest stall {s['longest_stall_s']:.0f} s ({s['runs_stalled_over_limit']} runs over 60 s); "
+            f">=2 rooms in {s['reached_2_rooms']}/{multi} multi-room worlds ({pct:.0f} %); "
+            f"coverage {s['mean_coverage']:.2f}"
+        )
+    return "\n".join(lines)
