@@ -396,9 +396,9 @@ class Heading(Message):
 
 @message("distance")
 class Distance(Message):
-    """TURN's hand-over to FORWARD: travel this far straight ahead (0 stops)."""
+    """TURN's hand-over to FORWARD: travel this far straight ahead, or in reverse if negative (0 stops)."""
 
-    d: float = rng(0.0, 1e3)
+    d: float = rng(-1e3, 1e3)
 
 
 @message("halt")

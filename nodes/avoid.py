@@ -2,6 +2,10 @@
 FEELFORCE's repulsive force and sends the resulting heading on to TURN, suppressing RUNAWAY: the
 heading "usually points in roughly the right direction, but is perturbed to avoid any obvious
 obstacles" (Brooks 1986, level 1). The same module serves the wandering and the wall-hugging robot.
+
+When the repulsion is as strong as RUNAWAY's threshold, something is too close (or coming fast) and
+the attraction yields: AVOID heads straight along the force, as RUNAWAY would, since it is AVOID that
+keeps RUNAWAY suppressed — a goal must never steer the robot into the thing it should be fleeing.
 """
 
 from __future__ import annotations
@@ -22,6 +26,8 @@ class Avoid(Module):
         repulsion: float = 1.0  # weight of the repulsive force in the sum
         distance: float = 2.0  # the longest leg it commands [m]; shorter for weaker vectors
         stale: float = 1.0  # a force older than this [s] is ignored
+        danger: float = 1.2  # |force| at which the attraction yields and AVOID flees (RUNAWAY's threshold)
+        flee: float = 0.5  # how far it flees then [m]
 
     def step(self, ports: Ports, now: float) -> Outputs:
         att = ports.get("attract", Force)
@@ -29,6 +35,9 @@ class Avoid(Module):
             return {}
         force = ports.fresh("force", Force, now, self.p.stale)
         x, y = att.x, att.y
+        if force is not None and math.hypot(force.x, force.y) > self.p.danger:
+            self.state = "fleeing"
+            return {"heading": Heading(math.atan2(force.y, force.x), self.p.flee)}
         if force is not None:
             x += self.p.repulsion * force.x
             y += self.p.repulsion * force.y

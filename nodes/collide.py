@@ -1,5 +1,6 @@
 """COLLIDE: monitors just the front two sonars; while something is in the robot's path it sends
-"halt" to FORWARD, which then allows no forward motion, only turning (Brooks 1986, level 0)."""
+"halt" to FORWARD, which then allows no forward motion, only turning (Brooks 1986, level 0). The
+robot also backs away tail first (TURN), so COLLIDE watches the rear two the same way, on "back"."""
 
 from __future__ import annotations
 
@@ -11,21 +12,30 @@ from .module import NIL, Module, Outputs, Ports
 
 class Collide(Module):
     inputs = {"sonar": Sonar}
-    outputs = {"halt": Halt}
+    outputs = {"halt": Halt, "back": Halt}
 
     @dataclass
     class Params:
-        distance: float = 0.35  # an echo this close in front [m] is in the path
+        distance: float = 0.35  # an echo this close in front (or behind) [m] is in the path
+
+    def reset(self) -> None:
+        super().reset()
+        self.blocked = {"halt": False, "back": False}
 
     def step(self, ports: Ports, now: float) -> Outputs:
         ring = ports.get("sonar", Sonar)
         if ring is None or not ports.new("sonar"):
             return {}
-        front = min(ring.ranges[0], ring.ranges[-1])  # the two sonars either side of the nose
-        if front < self.p.distance:
-            self.state = "halting"
-            return {"halt": Halt(True)}
-        if self.state == "halting":
-            self.state = NIL
-            return {"halt": Halt(False)}
-        return {}
+        r = ring.ranges
+        half = len(r) // 2
+        ends = {"halt": min(r[0], r[-1]), "back": min(r[half - 1], r[half])}  # either side of nose and tail
+        out: Outputs = {}
+        for port, d in ends.items():
+            near = d < self.p.distance
+            if near:
+                out[port] = Halt(True)
+            elif self.blocked[port]:
+                out[port] = Halt(False)
+            self.blocked[port] = near
+        self.state = "halting" if self.blocked["halt"] else ("backing" if self.blocked["back"] else NIL)
+        return out

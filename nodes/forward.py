@@ -1,9 +1,10 @@
-"""FORWARD: makes the robot travel the distance TURN handed over. While COLLIDE's halt is present
-there is no forward motion (turning is still allowed): a halt stops the motion in progress
-(Brooks 1986, level 0)."""
+"""FORWARD: makes the robot travel the distance TURN handed over, nose first or, for a negative
+distance, tail first. While COLLIDE's halt for that end is present there is no motion that way
+(turning is still allowed): a halt stops the motion in progress (Brooks 1986, level 0)."""
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 from ..bus.messages import Busy, Distance, Halt, Odometry, Velocity
@@ -11,7 +12,7 @@ from .module import NIL, Module, Outputs, Ports
 
 
 class Forward(Module):
-    inputs = {"distance": Distance, "halt": Halt, "odometry": Odometry}
+    inputs = {"distance": Distance, "halt": Halt, "back": Halt, "odometry": Odometry}
     outputs = {"forward": Velocity, "busy": Busy}
 
     @dataclass
@@ -25,10 +26,11 @@ class Forward(Module):
         super().reset()
         self.s0 = 0.0
         self.goal = 0.0
+        self.sign = 1.0
         self.unheard = False  # a distance came before the first odometry: act on it when that comes
 
-    def halted(self, ports: Ports, now: float) -> bool:
-        h = ports.fresh("halt", Halt, now, self.p.halt_hold)
+    def halted(self, ports: Ports, now: float, sign: float) -> bool:
+        h = ports.fresh("halt" if sign > 0 else "back", Halt, now, self.p.halt_hold)
         return h is not None and h.active
 
     def step(self, ports: Ports, now: float) -> Outputs:
@@ -42,21 +44,22 @@ class Forward(Module):
         out: Outputs = {}
         cmd = ports.get("distance", Distance)
         if fresh_cmd and cmd is not None:
-            if cmd.d <= 0 or self.halted(ports, now):
+            sign = math.copysign(1.0, cmd.d)
+            if cmd.d == 0 or self.halted(ports, now, sign):
                 self.state = NIL
                 out["busy"] = Busy(False)  # refused or stopped: TURN must know
             else:
-                self.state = "driving"
-                self.s0, self.goal = odo.s, cmd.d
-        if self.state == "driving" and self.halted(ports, now):
-            self.state = "nil"
-        if self.state == "driving":
+                self.state = "driving" if sign > 0 else "reversing"
+                self.s0, self.goal, self.sign = odo.s, abs(cmd.d), sign
+        if self.state != NIL and self.halted(ports, now, self.sign):
+            self.state = NIL
+        if self.state != NIL:
             remaining = self.goal - (odo.s - self.s0)
             if remaining <= 0.01:
                 self.state = NIL
             else:
                 v = max(self.p.v_min, min(self.p.v_max, self.p.gain * remaining))
-                out["forward"] = Velocity(v, 0.0)
+                out["forward"] = Velocity(self.sign * v, 0.0)
         if self.state == NIL and was != NIL:
             out["forward"] = Velocity(0.0, 0.0)
         if (self.state == NIL) != (was == NIL):

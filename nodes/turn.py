@@ -1,5 +1,11 @@
-"""TURN: rotates the robot in place until it faces the commanded heading, then passes control (the
-distance) to FORWARD, and holds the heading while FORWARD drives (Brooks 1986, level 0).
+"""TURN: rotates the robot until it faces the commanded heading, then passes control (the distance)
+to FORWARD, and holds the heading while FORWARD drives (Brooks 1986, level 0).
+
+The robot is round, with sonars all round, so its tail is as good a front as its nose: a heading
+behind it is taken tail first and the distance handed over as a negative one (drive in reverse).
+So the robot never turns more than a quarter turn before it moves, and it hands over as soon as the
+error is small, steering the rest on the move: a robot standing still while it turns round is a robot
+that something can run into.
 
 States: nil (idle) → turning → holding → nil when FORWARD reports it is done. A new heading close to
 the current one while holding only updates the target, so a stream of headings steers smoothly.
@@ -23,18 +29,29 @@ class Turn(Module):
         gain: float = 3.0  # turn rate per radian of error
         w_max: float = 1.5  # [rad/s]
         w_min: float = 0.25  # slower turns stall in the wheels' deadband
-        tolerance: float = 0.12  # hand over to FORWARD within this error [rad]
-        hold: float = 0.6  # a new heading this close keeps FORWARD driving [rad]
+        tolerance: float = 1.0  # hand over to FORWARD within this error, steering the rest on the move [rad]
+        hold: float = 1.0  # a new heading this close keeps FORWARD driving [rad]
         hold_gain: float = 2.0
         commit: float = 0.5  # once turning, keep the target this long before taking a new one [s]
+        reverse: bool = True  # take a heading behind the robot tail first
+        hysteresis: float = 0.35  # keep the current end in front until a heading is this far past abeam [rad]
 
     def reset(self) -> None:
         super().reset()
         self.target = 0.0
         self.distance = 0.0
+        self.direction = 1.0  # +1 nose first, -1 tail first
         self.handed_at = -math.inf
         self.turn_since = -math.inf
         self.unheard = False  # a heading came before the first odometry: act on it when that comes
+
+    def aim(self, theta: float, angle: float) -> None:
+        """Face ``angle`` (robot frame) with the nose or, if it is behind, with the tail."""
+        limit = math.pi / 2 + (-self.p.hysteresis if self.direction < 0 else self.p.hysteresis)
+        if self.state == NIL:
+            limit = math.pi / 2
+        self.direction = -1.0 if self.p.reverse and abs(angle) > limit else 1.0
+        self.target = theta + angle + (math.pi if self.direction < 0 else 0.0)
 
     def step(self, ports: Ports, now: float) -> Outputs:
         odo = ports.get("odometry", Odometry)
@@ -49,10 +66,12 @@ class Turn(Module):
         committed = self.state == "turning" and now - self.turn_since < self.p.commit
         if fresh_heading and head is not None and not committed:
             # a stream of headings must not make the robot dither: a turn, once begun, is kept a while
-            self.target = odo.theta + head.angle
+            before = self.direction
+            self.aim(odo.theta, head.angle)
             self.distance = head.distance
-            if self.state == "holding" and abs(head.angle) < self.p.hold:
-                out["forward"] = Distance(self.distance)
+            err = abs(wrap_angle(self.target - odo.theta))
+            if self.state == "holding" and err < self.p.hold and self.direction == before:
+                out["forward"] = Distance(self.direction * self.distance)
             else:
                 if self.state == "holding":
                     out["forward"] = Distance(0.0)
@@ -74,7 +93,7 @@ class Turn(Module):
             if abs(err) < self.p.tolerance:
                 self.state = "holding"
                 self.handed_at = now
-                out["forward"] = Distance(self.distance)
+                out["forward"] = Distance(self.direction * self.distance)
                 out["turn"] = Velocity(0.0, self.p.hold_gain * err)
             else:
                 w = max(self.p.w_min, min(self.p.w_max, self.p.gain * abs(err)))
