@@ -18,6 +18,7 @@ class Integrate(Module):
     @dataclass
     class Params:
         beyond: float = 0.0  # aim this far past the goal along its bearing [m]
+        latch: float = math.inf  # while integrating, an init farther than this from the goal is ignored [m]
 
     def reset(self) -> None:
         super().reset()
@@ -42,8 +43,12 @@ class Integrate(Module):
         init = ports.get("init", Goal)
         if ports.new("init") and init is not None:
             d = init.distance + self.p.beyond
-            self.gx, self.gy = d * math.cos(init.angle), d * math.sin(init.angle)
-            self.state = "integrating"
+            gx, gy = d * math.cos(init.angle), d * math.sin(init.angle)
+            # a sighting of the same goal refines it; another one, while this one is pursued, waits:
+            # two doors seen in turn must not make the robot spin between them
+            if self.state == NIL or math.hypot(gx - self.gx, gy - self.gy) <= self.p.latch:
+                self.gx, self.gy = gx, gy
+                self.state = "integrating"
         m = ports.get("motion", Motion)
         if ports.new("motion") and m is not None and self.state != NIL:
             self.move(m.dx, m.dy, m.dtheta)
