@@ -76,6 +76,7 @@ def test_an_obstacle_jumping_into_the_path_halts_forward_motion_then_the_robot_t
     assert sim.pose[0] < 3.0
 
 
+@pytest.mark.timeout(300)
 @pytest.mark.parametrize("seed", range(5))
 def test_wander_explores_the_suite_for_10_minutes_without_collision(seed: int) -> None:
     _, rep = run("wander", "suite", 600.0, seed)
@@ -83,6 +84,7 @@ def test_wander_explores_the_suite_for_10_minutes_without_collision(seed: int) -
     assert rep["rooms_visited"][0] == "corridor" and len(rep["rooms_visited"]) >= 2, "it leaves its start room"
 
 
+@pytest.mark.timeout(300)
 def test_level2_finds_freeways_and_travels_them() -> None:
     s = wiring.load("explore")
     s.modules["wander"].params["seed"] = 1
@@ -137,6 +139,7 @@ def test_wall_following_settles_at_a_distance_set_by_walls_strength() -> None:
     assert near_mean / far_mean == pytest.approx(math.sqrt(0.6 / 2.0), rel=0.15)
 
 
+@pytest.mark.timeout(600)
 def test_the_wall_hugging_robot_goes_through_doors_into_most_rooms() -> None:
     """Over 20 sim-minutes in the suite: at least 3 of its 4 rooms in at least 4 of 5 seeds, no collision."""
     good = 0

@@ -190,3 +190,68 @@ def test_a_command_before_the_first_odometry_is_not_lost() -> None:
     f = Script(load_node("forward")())
     assert f.step(0, distance=Distance(1.0)) == {}
     assert f.step(0.05, odometry=odo())["busy"] == Busy(True)
+
+
+def test_turn_takes_a_heading_behind_tail_first_and_goes_at_once() -> None:
+    """A round robot with sonars all round need not turn round to flee: it backs away."""
+    s = Script(load_node("turn")())
+    s.step(0, odometry=odo())
+    out = s.step(0.05, heading=Heading(3.0, 0.5))  # almost straight behind
+    assert out["forward"] == Distance(-0.5) and s.m.state == "holding"
+    assert abs(out["turn"].w) < 0.5  # type: ignore[attr-defined]  # a small correction, on the move
+    s2 = Script(load_node("turn")(reverse=False))
+    s2.step(0, odometry=odo())
+    out = s2.step(0.05, heading=Heading(3.0, 0.5))
+    assert "forward" not in out and s2.m.state == "turning"  # the paper's way: turn round first
+
+
+def test_forward_reverses_a_negative_distance_and_only_the_rear_halt_stops_that() -> None:
+    s = Script(load_node("forward")(v_max=0.3))
+    s.step(0, odometry=odo(s=0.0))
+    out = s.step(0.1, distance=Distance(-1.0))
+    assert out["forward"].v == pytest.approx(-0.3) and s.m.state == "reversing"  # type: ignore[attr-defined]
+    out = s.step(0.15, halt=Halt(True))  # something in front: no matter, it is backing away
+    assert out["forward"].v == pytest.approx(-0.3)  # type: ignore[attr-defined]
+    out = s.step(0.2, back=Halt(True))  # something behind: stop
+    assert out["forward"].v == 0 and out["busy"] == Busy(False)  # type: ignore[attr-defined]
+
+
+def test_collide_watches_the_rear_pair_on_back() -> None:
+    s = Script(load_node("collide")(distance=0.4))
+    assert s.step(0, sonar=ring(s5=0.3)) == {"back": Halt(True)}  # 165°: just off the tail
+    assert s.step(1, sonar=ring(s6=0.3, s0=0.2)) == {"back": Halt(True), "halt": Halt(True)}
+    assert s.step(2, sonar=ring()) == {"back": Halt(False), "halt": Halt(False)}
+
+
+def test_avoid_lets_the_goal_yield_when_something_is_too_close() -> None:
+    s = Script(load_node("avoid")(danger=1.0, flee=0.4))
+    out = s.step(0, force=Force(-0.3, 0.0), attract=Force(2.0, 0.0))["heading"]
+    assert isinstance(out, Heading) and out.angle == pytest.approx(0.0)  # perturbed, still ahead
+    out = s.step(0.1, force=Force(-1.5, 0.5), attract=Force(2.0, 0.0))["heading"]
+    assert isinstance(out, Heading) and out.angle == pytest.approx(math.atan2(0.5, -1.5)) and out.distance == 0.4
+
+
+def test_integrate_latched_on_a_goal_ignores_another_until_reset() -> None:
+    s = Script(load_node("integrate")(latch=1.0))
+    g = s.step(0, init=Goal(math.pi / 2, 2.0))["integral"]
+    assert g.angle == pytest.approx(math.pi / 2)  # type: ignore[attr-defined]
+    g = s.step(1, init=Goal(math.pi / 2 - 0.1, 2.1))["integral"]  # the same door, seen again: refined
+    assert g.angle == pytest.approx(math.pi / 2 - 0.1)  # type: ignore[attr-defined]
+    g = s.step(2, init=Goal(-math.pi / 2, 2.0))["integral"]  # the door on the other side: waits
+    assert g.angle == pytest.approx(math.pi / 2 - 0.1)  # type: ignore[attr-defined]
+    s.m.reset()
+    g = s.step(3, init=Goal(-math.pi / 2, 2.0))["integral"]
+    assert g.angle == pytest.approx(-math.pi / 2)  # type: ignore[attr-defined]
+
+
+def test_freespace_prefers_the_long_return_that_leads_somewhere_new() -> None:
+    s = Script(load_node("freespace")(threshold=2.0, familiar=5.0))
+    # sonar 0 (15°) sees 5 m, sonar 6 (195°) sees 4 m: both are freeways; unvisited, the longer wins
+    frame = ring(default=1.0, s0=5.0, s6=4.0)
+    out = s.step(0, sonar=frame, odometry=odo(0, 0))["freeway"]
+    assert isinstance(out, Goal) and out.angle == pytest.approx(A0) and out.distance == 5.0
+    # the robot spends a minute where the 5 m return ends: now the other one is more appealing
+    for k in range(1, 61):
+        s.step(float(k), odometry=odo(4 * math.cos(A0), 4 * math.sin(A0)))
+    out = s.step(61.0, sonar=frame, odometry=odo(0, 0))["freeway"]
+    assert isinstance(out, Goal) and out.angle == pytest.approx(wrap_angle(A0 + math.pi)) and out.distance == 4.0

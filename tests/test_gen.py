@@ -1,0 +1,126 @@
+"""Generated worlds and the robustness bench: worlds nobody tuned a behaviour to must be valid,
+repeatable and scored by who hit what."""
+
+from __future__ import annotations
+
+import json
+import math
+import tomllib
+from pathlib import Path
+
+import pytest
+from conftest import Procs
+
+from subsume.sim import gen, score, world
+from subsume.sim.simulator import MOVER_INTO_FLEEING, MOVER_INTO_STILL, STATIC, Simulator
+
+
+@pytest.mark.parametrize("kind", gen.KINDS)
+def test_generated_worlds_are_valid_and_repeatable(kind: str) -> None:
+    for seed in range(6):
+        data = gen.generate(seed, kind)
+        w = world.parse(tomllib.loads(gen.to_toml(data)), f"<{kind}-{seed}>")  # the file round-trips
+        assert gen.check(w) == [], (kind, seed)
+        assert w.rooms and w.walls
+        for d in w.doors:
+            assert 0.9 - 1e-6 <= math.dist(d.a, d.b) <= 1.5 + 1e-6, "doors are 0.9-1.5 m"
+        for m in w.movers:
+            assert m.speed <= gen.TOP_SPEED + 1e-9, "no mover is faster than the robot"
+        assert gen.generate(seed, kind) == data, "the same seed gives the same world"
+    if kind in ("clutter", "mixed"):
+        assert any(world.parse(gen.generate(s, kind)).movers for s in range(6)), "movers come"
+
+
+def test_multi_room_kinds_have_rooms_joined_by_doors() -> None:
+    for kind in ("rooms", "corridors"):
+        counts = [len({r.name for r in world.parse(gen.generate(s, kind)).rooms}) for s in range(8)]
+        assert min(counts) >= 2, (kind, counts)
+
+
+def test_check_names_an_unreachable_room_and_a_start_in_a_wall() -> None:
+    data = gen.generate(3, "rooms")
+    sealed = dict(data, door=[], wall=data["wall"] + [{"points": d["points"]} for d in data["door"]])
+    problems = gen.check(world.parse(sealed))
+    assert any("cannot be reached" in p for p in problems), problems
+    a = data["wall"][0]["points"][0]
+    blocked = dict(data, start={"x": a[0], "y": a[1], "theta": 0.0})
+    assert any("start" in p for p in gen.check(world.parse(blocked)))
+
+
+def test_an_unknown_kind_is_a_config_error() -> None:
+    from subsume.errors import ConfigError
+
+    with pytest.raises(ConfigError, match="unknown kind"):
+        gen.generate(0, "maze")
+
+
+def hall(mover_path: list[list[float]], speed: float = 0.3) -> world.World:
+    return world.parse(
+        {
+            "start": {"x": 3.0, "y": 3.0, "theta": 0.0},
+            "wall": [{"points": [[0, 0], [8, 0], [8, 6], [0, 6], [0, 0]]}],
+            "mover": [{"size": [0.4, 0.4], "path": mover_path, "speed": speed}],
+        }
+    )
+
+
+def run(sim: Simulator, seconds: float, v: float = 0.0) -> None:
+    sim.command(v, 0.0)
+    for i in range(round(seconds / sim.dt)):
+        sim.step()
+        if i % 5 == 4:
+            sim.read()
+
+
+def test_a_mover_hitting_a_robot_that_stands_still_is_its_own_kind_of_collision() -> None:
+    sim = Simulator(hall([[6.0, 3.0], [1.0, 3.0]]))
+    run(sim, 12.0)
+    assert sim.collisions >= 1 and sim.track.collisions[0][3] == MOVER_INTO_STILL
+
+
+def test_a_robot_backing_away_from_a_faster_mover_was_fleeing() -> None:
+    sim = Simulator(hall([[6.0, 3.0], [0.5, 3.0]], speed=0.35))
+    run(sim, 4.0)
+    run(sim, 10.0, v=-0.15)  # getting away, too slowly
+    assert sim.collisions >= 1 and sim.track.collisions[0][3] == MOVER_INTO_FLEEING
+
+
+def test_driving_into_a_wall_is_static_and_a_stall_is_measured() -> None:
+    w = world.parse(
+        {"start": {"x": 1.0, "y": 1.0, "theta": 0.0}, "wall": [{"points": [[0, 0], [3, 0], [3, 2], [0, 2], [0, 0]]}]}
+    )
+    sim = Simulator(w)
+    run(sim, 10.0, v=0.3)  # 1.6 m to the wall at 0.3 m/s: stuck against it for the rest
+    assert sim.track.collisions[0][3] == STATIC
+    tr = sim.track
+    rep = score.score(
+        w, {"t": tr.t, "x": tr.x, "y": tr.y, "clearance": tr.clearance, "collision_events": tr.collisions}
+    )
+    assert rep["collisions_by_kind"][STATIC] == 1
+    assert 3.0 < rep["longest_stall_s"] < 5.0
+
+
+def test_sim_gen_writes_a_world_sim_run_can_read(procs: Procs, tmp_path: Path) -> None:
+    out = tmp_path / "w.toml"
+    r = procs.run("sim", "gen", "--seed", "7", "--kind", "corridors", "-o", str(out), "--plot", str(tmp_path / "w.png"))
+    assert r.returncode == 0, r.stderr
+    assert world.load(str(out)).name == "gen-corridors-7" and (tmp_path / "w.png").stat().st_size > 5000
+    r = procs.run("sim", "gen", "--kind", "maze", "-o", str(out))
+    assert r.returncode == 2 and "unknown kind" in r.stderr
+
+
+@pytest.mark.timeout(600)
+def test_a_small_robustness_bench_has_no_static_collision_and_no_long_stall(procs: Procs, tmp_path: Path) -> None:
+    """6 generated worlds x 2 systems x 2 sim-minutes in lock step; then resumed, it runs nothing again."""
+    args = ["sim", "bench", "--lockstep", "--worlds", "6", "--duration", "120", "-o", str(tmp_path), "--check"]
+    r = procs.run(*args, timeout=580)
+    assert r.returncode == 0, r.stdout + r.stderr
+    rows = json.loads((tmp_path / "runs.json").read_text())
+    assert len(rows) == 12 and not any("error" in row for row in rows)
+    assert all(row["collisions_static"] == 0 and row["longest_stall_s"] <= 60 for row in rows)
+    summary = json.loads((tmp_path / "summary.json").read_text())
+    assert set(summary) == {"explore", "doors"} and (tmp_path / "worst.png").stat().st_size > 10_000
+    assert "runs.csv" in {p.name for p in tmp_path.iterdir()}
+    before = (tmp_path / "runs.jsonl").read_text()
+    r = procs.run(*args, timeout=120)
+    assert r.returncode == 0 and (tmp_path / "runs.jsonl").read_text() == before, "resumed: nothing ran twice"
