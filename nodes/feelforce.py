@@ -1,36 +1,75 @@
 """FEELFORCE: every sonar return is a repulsive force falling off as the square of its distance;
-the module sums them into one composite force vector (Brooks 1986, level 0)."""
+the module sums them into one composite force vector (Brooks 1986, level 0).
+
+An echo that comes closer faster than the robot's own motion explains is something moving towards
+the robot: it is felt where it will be ``lookahead`` seconds from now, so that RUNAWAY (and AVOID,
+which adds this force to its goal) get the robot out of its way before it is close, not after.
+"""
 
 from __future__ import annotations
 
 import math
+from collections import deque
 from dataclasses import dataclass
 
-from ..bus.messages import Force, Sonar
-from .module import Module, Outputs, Ports
+from ..bus.messages import Force, Odometry, Sonar
+from .module import Module, Outputs, Ports, wrap_angle
 
 
 class Feelforce(Module):
-    inputs = {"sonar": Sonar}
+    inputs = {"sonar": Sonar, "odometry": Odometry}
     outputs = {"force": Force}
 
     @dataclass
     class Params:
         gain: float = 0.1  # force of an obstacle 1 m away
         floor: float = 0.1  # ranges below this count as this (no infinite forces)
+        lookahead: float = 1.5  # feel an approaching echo where it will be this much later [s]; 0: off
+        window: float = 0.5  # judge approach over this much time [s]
+        approach: float = 0.1  # an echo closing faster than this [m/s] is approaching
+        jump: float = 1.2  # faster than this is the beam finding another surface, not motion [m/s]
+        near: float = 2.5  # only echoes nearer than this [m] are judged
+
+    def reset(self) -> None:
+        super().reset()
+        self.past: deque[tuple[float, tuple[float, ...], Odometry | None]] = deque()
+
+    def closing(self, ring: Sonar, odo: Odometry | None, now: float) -> list[float]:
+        """Each echo's own speed towards the robot [m/s], the robot's motion taken out (0 if not judged)."""
+        n = len(ring.ranges)
+        out = [0.0] * n
+        self.past.append((now, ring.ranges, odo))
+        while len(self.past) > 1 and now - self.past[1][0] >= self.p.window:
+            self.past.popleft()
+        t0, old, odo0 = self.past[0]
+        dt = now - t0
+        if odo is None or odo0 is None or dt < self.p.window / 2 or len(old) != n:
+            return out
+        if abs(wrap_angle(odo.theta - odo0.theta)) > 0.15:
+            return out  # the beams swept round: their ranges are of other things
+        ds = (odo.x - odo0.x) * math.cos(odo0.theta) + (odo.y - odo0.y) * math.sin(odo0.theta)
+        for i, (d, d0) in enumerate(zip(ring.ranges, old, strict=True)):
+            if d >= min(self.p.near, ring.max_range) or d0 >= ring.max_range:
+                continue
+            c = (d0 - ds * math.cos(ring.angle0 + i * 2 * math.pi / n) - d) / dt
+            if self.p.approach < c < self.p.jump:
+                out[i] = c
+        return out
 
     def step(self, ports: Ports, now: float) -> Outputs:
         ring = ports.get("sonar", Sonar)
         if ring is None or not ports.new("sonar"):
             return {}
         n = len(ring.ranges)
+        closing = self.closing(ring, ports.get("odometry", Odometry), now) if self.p.lookahead > 0 else [0.0] * n
         fx = fy = 0.0
         for i, d in enumerate(ring.ranges):
             if d >= ring.max_range:
                 continue  # no echo: nothing there
+            d -= closing[i] * self.p.lookahead
             a = ring.angle0 + i * 2 * math.pi / n
             f = self.p.gain / max(d, self.p.floor) ** 2
             fx -= f * math.cos(a)
             fy -= f * math.sin(a)
-        self.state = "feeling"
+        self.state = "approached" if any(closing) else "feeling"
         return {"force": Force(fx, fy)}

@@ -30,7 +30,7 @@ class Turn(Module):
         w_max: float = 1.5  # [rad/s]
         w_min: float = 0.25  # slower turns stall in the wheels' deadband
         tolerance: float = 1.0  # hand over to FORWARD within this error, steering the rest on the move [rad]
-        hold: float = 1.0  # a new heading this close keeps FORWARD driving [rad]
+        hold: float = 1.4  # a new heading this close keeps FORWARD driving, steering on the move [rad]
         hold_gain: float = 2.0
         commit: float = 0.5  # once turning, keep the target this long before taking a new one [s]
         reverse: bool = True  # take a heading behind the robot tail first
