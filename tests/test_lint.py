@@ -56,3 +56,13 @@ def test_ruff() -> None:
 def test_mypy() -> None:
     r = subprocess.run([_tool("mypy")], cwd=ROOT, capture_output=True, text=True)
     assert r.returncode == 0, r.stdout + r.stderr
+
+
+def test_no_test_depends_on_a_folder_outside_the_repository() -> None:
+    """A user's clone has no ../shared: test data ships in tests/data."""
+    bad = [
+        f.name
+        for f in (ROOT / "tests").glob("*.py")
+        if f.name != "test_lint.py" and ('"shared"' in f.read_text() or "parents[2]" in f.read_text())
+    ]
+    assert not bad, bad

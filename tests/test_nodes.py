@@ -255,3 +255,23 @@ def test_freespace_prefers_the_long_return_that_leads_somewhere_new() -> None:
         s.step(float(k), odometry=odo(4 * math.cos(A0), 4 * math.sin(A0)))
     out = s.step(61.0, sonar=frame, odometry=odo(0, 0))["freeway"]
     assert isinstance(out, Goal) and out.angle == pytest.approx(wrap_angle(A0 + math.pi)) and out.distance == 4.0
+
+
+def test_feelforce_feels_an_approaching_echo_where_it_will_be_but_not_its_own_motion() -> None:
+    def feel(ff: Script, moving: bool) -> list[float]:
+        out = []
+        for k in range(11):  # 0.5 s of frames at 20 Hz, the echo ahead 0.15 m nearer each 0.5 s
+            t = k * 0.05
+            d = 1.5 - 0.3 * t
+            # moving: the robot drove that 0.15 m itself (odometry says so); else something came at it
+            pose = odo(x=0.3 * t if moving else 0.0, s=0.3 * t if moving else 0.0)
+            f = ff.step(t, sonar=ring(s0=d, s11=d), odometry=pose)["force"]
+            out.append(math.hypot(f.x, f.y))  # type: ignore[attr-defined]
+        return out
+
+    still = Script(load_node("feelforce")(lookahead=1.5))
+    came = feel(still, moving=False)
+    drove = feel(Script(load_node("feelforce")(lookahead=1.5)), moving=True)
+    plain = feel(Script(load_node("feelforce")(lookahead=0.0)), moving=False)
+    assert drove[-1] == pytest.approx(plain[-1]), "the robot's own approach is not something coming"
+    assert came[-1] > 1.5 * plain[-1] and still.m.state == "approached"

@@ -19,9 +19,8 @@ from subsume.hardware.emulate.canhub import CanHub
 from subsume.hardware.emulate.odrive import ODriveEmulator
 from subsume.hardware.odrive import ODriveBase
 
-DBC = Path(__file__).resolve().parents[2] / "shared" / "data" / "odrive"
+DBC = Path(__file__).resolve().parent / "data" / "odrive"  # shipped: see data/odrive/README.md
 DBCS = {"0.5": DBC / "odrive-cansimple.dbc", "0.6": DBC / "odrive-cansimple-0.6.10.dbc"}
-needs_dbc = pytest.mark.skipif(not DBC.is_dir(), reason=f"ODrive's DBC files are not at {DBC}")
 
 
 def test_set_input_vel_matches_the_published_example() -> None:
@@ -30,7 +29,6 @@ def test_set_input_vel_matches_the_published_example() -> None:
     assert cs.arbitration_id(1, 0x0C) == 0x2C
 
 
-@needs_dbc
 @pytest.mark.parametrize("fw", ["0.5", "0.6"])
 def test_commands_decode_with_odrives_dbc(fw: str) -> None:
     db = cantools.database.load_file(str(DBCS[fw]))
@@ -53,7 +51,6 @@ def test_commands_decode_with_odrives_dbc(fw: str) -> None:
     assert msg.name == "Axis0_Clear_Errors" and len(data) == msg.length
 
 
-@needs_dbc
 @pytest.mark.parametrize("fw", ["0.5", "0.6"])
 def test_heartbeats_encoded_by_the_dbc_decode_here(fw: str) -> None:
     db = cantools.database.load_file(str(DBCS[fw]))
