@@ -32,6 +32,8 @@ M = TypeVar("M", bound=Message)
 #: Wall seconds between heartbeats; a process silent for STALE_AFTER is shown stale.
 HEARTBEAT = 0.2
 STALE_AFTER = 0.6
+#: What a control key ``ctl/<process>/<cmd>`` may say; each takes a Signal (inhibit's value is its T).
+CONTROL_COMMANDS = ("reset", "inhibit", "kill")
 
 
 def hostname() -> str:
@@ -86,11 +88,19 @@ class BusProcess:
         self.wake.set()
 
     def _on_control(self, key: str, payload: bytes) -> None:
+        """A control key takes a Signal and nothing else: any other kind, or an unknown command, is a
+        counted drop (a forged Heading on ``ctl/turn/kill`` must not stop TURN)."""
         cmd = keys.last_chunk(key)
         try:
             _, msg = decode(payload)
         except MessageError as err:
             self.drop(f"ctl/{cmd}", err)
+            return
+        if not isinstance(msg, Signal):
+            self.drop(f"ctl/{cmd}", f"{msg.kind} message on a control key (it takes a signal)")
+            return
+        if cmd not in CONTROL_COMMANDS:
+            self.drop(f"ctl/{cmd}", f"unknown control command {cmd!r}; expected one of {', '.join(CONTROL_COMMANDS)}")
             return
         if cmd == "kill":
             log.info("%s: kill requested on the bus", self.name)

@@ -266,3 +266,28 @@ def test_level0_and_the_mediator_run_realtime_the_layers_above_do_not(router: Pr
 def test_a_bad_realtime_setting_exits_2_naming_it(procs: Procs) -> None:
     r = procs.run("node", "runaway", "--system", "level0", env={"SUBSUME_REALTIME": "urgent"})
     assert r.returncode == 2 and "SUBSUME_REALTIME" in r.stderr and "'urgent'" in r.stderr, r.stderr
+
+
+def test_a_control_key_drops_a_message_of_another_kind_and_the_module_lives(router: Procs, bus: Bus) -> None:
+    """A forged Heading or Rewire on ctl/turn/kill, or an unknown command, is a counted drop; only a
+    Signal on ctl/turn/kill stops TURN."""
+    from subsume.bus.messages import Rewire
+
+    p = router.start("node", "turn", "--system", "level0", "--clock", "wall")
+    assert wait_alive(bus, "turn")
+    kill = keys.control("robot", "turn", "kill")
+    assert bus.wait_subscribed(kill, 15)
+    forged = [
+        (kill, encode(Heading(0.5, 1.0), Header("avoid", 1, 0.0))),
+        (kill, encode(Rewire("level0"), Header("cli", 2, 0.0))),
+        (keys.control("robot", "turn", "reset"), encode(Force(1.0, 0.0), Header("x", 3, 0.0))),
+        (keys.control("robot", "turn", "explode"), encode(Signal(1.0), Header("x", 4, 0.0))),
+    ]
+    for key, payload in forged:
+        bus.put(key, payload, block=True)
+    assert wait_for_status(bus, "turn", lambda s: s.counters["drops"] >= len(forged)), router.run(
+        "ps", "-c", "turn"
+    ).stdout
+    assert p.poll() is None, "a wrong-kind message on a control key stopped the module"
+    bus.put(kill, encode(Signal(1.0), Header("cli", 5, 0.0)), block=True)
+    assert p.wait(10) == 0
