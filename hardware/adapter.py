@@ -69,8 +69,10 @@ class Adapter(BusProcess):
         self._estop = False
         self._reset_base = False  # asked on Zenoh's thread, done on the adapter's loop, which owns the device
         self.sim_t = 0.0
-        self.counters.update({"watchdog_stops": 0, "estops": 0, "overruns": 0})
-        self._dog_fired = True
+        # watchdog_stops: an input went silent while it still commanded motion (the fault the watchdog
+        # is for); quiet_ends: it went silent after commanding zero (TURN or FORWARD done: normal)
+        self.counters.update({"watchdog_stops": 0, "quiet_ends": 0, "estops": 0, "overruns": 0})
+        self._expired: set[str] = set()
         self.routes_for = routes_for
         self._subs: dict[tuple[str, str], Any] = {}
         self._route(routes)
@@ -128,17 +130,17 @@ class Adapter(BusProcess):
         v = w = 0.0
         live = False
         with self._lock:
-            for cv, cw, at in self._cmd.values():
+            for port, (cv, cw, at) in self._cmd.items():
                 if now - at <= self.watchdog:
                     v += cv
                     w += cw
                     live = True
+                    self._expired.discard(port)
+                elif port not in self._expired:
+                    self._expired.add(port)
+                    self.counters["watchdog_stops" if (cv or cw) else "quiet_ends"] += 1
         if not live:
-            if not self._dog_fired and self._cmd:
-                self.counters["watchdog_stops"] += 1
-            self._dog_fired = True
             return 0.0, 0.0
-        self._dog_fired = False
         if self._estop:
             return 0.0, 0.0
         return v, w
@@ -152,7 +154,9 @@ class Adapter(BusProcess):
             return "estop"
         if self.base.fault:
             return f"fault: {self.base.fault}"
-        return "driving" if self.base.last_command != (0.0, 0.0) else "stopped"
+        state = "driving" if self.base.last_command != (0.0, 0.0) else "stopped"
+        stops = self.counters["watchdog_stops"]
+        return f"{state} (watchdog stopped motion {stops}x)" if stops else state
 
     def beat(self, force: bool = False) -> None:
         self.counters.update(self.base.health())
@@ -256,6 +260,7 @@ class Adapter(BusProcess):
             "commands_clamped": self.base.counters.clamped,
             "commands_rejected": self.base.counters.rejected,
             "watchdog_stops": self.counters["watchdog_stops"],
+            "quiet_ends": self.counters["quiet_ends"],
             "drops": self.counters["drops"],
             "t": tr.t,
             "x": tr.x,

@@ -13,7 +13,10 @@ Report fields:
 - ``door_passages``: how many times the robot's centre crossed a named door segment, and which;
 - ``coverage``: fraction of the rooms' floor (0.25 m cells) that came within 0.5 m of the robot's centre;
 - ``sim_time_s``, ``wall_time_s``, ``speed``: how long the run took, in both clocks, and the speed asked;
-- ``commands_clamped``, ``commands_rejected``, ``watchdog_stops``: the adapter's safety counters.
+- ``commands_clamped``, ``commands_rejected``, ``watchdog_stops``: the adapter's safety counters (a
+  watchdog stop is a motor input that fell silent while it still commanded motion: a module died or
+  hung mid-motion); ``quiet_ends``: inputs that fell silent after commanding zero, as TURN and
+  FORWARD do when they finish (normal).
 """
 
 from __future__ import annotations
@@ -108,4 +111,5 @@ def score(world: World, track: dict[str, Any]) -> dict[str, Any]:
         "commands_clamped": track.get("commands_clamped", 0),
         "commands_rejected": track.get("commands_rejected", 0),
         "watchdog_stops": track.get("watchdog_stops", 0),
+        "quiet_ends": track.get("quiet_ends", 0),
     }

@@ -203,6 +203,7 @@ def test_sim_run_with_every_module_a_process(procs: Procs, tmp_path: Path) -> No
     assert len(rep["modules_alive_at_end"]) == 15  # 14 modules and the mediator (the adapter ended the run)
     assert rep["path_length_m"] > 1.0
     assert (tmp_path / "r.png").stat().st_size > 10_000
+    assert rep["watchdog_stops"] == 0 and rep["quiet_ends"] > 0, "TURN and FORWARD end quietly: no fault"
     for field in ("min_clearance_m", "rooms_visited", "door_passages", "coverage", "wall_time_s", "commands_clamped"):
         assert field in rep
 

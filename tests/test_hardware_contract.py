@@ -172,7 +172,18 @@ def test_adapter_watchdog_stops_the_device(rig: Rig, router: Procs, bus: Bus) ->
     assert first_zero - last_moving <= 0.3 + 0.05 + 1e-6
     if rig.speed() is not None:
         assert until(lambda: abs(rig.speed() or 0.0) < 1e-6)  # and the device really stopped
-    assert wait_for_status(bus, "robot", lambda s: s.counters["watchdog_stops"] >= 1)
+    assert wait_for_status(bus, "robot", lambda s: s.counters["watchdog_stops"] == 1)
+    # a command that ends in zero and then falls silent (TURN or FORWARD done) is no fault
+    quiet = Driver(bus, 0.0)
+    quiet.seq = d.seq + 1
+    quiet.start()
+    try:
+        n = len(motors.items)
+        assert motors.wait(lambda items: len(items) > n + 2)
+    finally:
+        quiet.halt.set()
+        quiet.join()
+    assert wait_for_status(bus, "robot", lambda s: s.counters["quiet_ends"] >= 1 and s.counters["watchdog_stops"] == 1)
     assert ad.poll() is None
 
 
