@@ -3,7 +3,9 @@
 Every child is a ``python -m subsume.procs ...`` process (the lean entry point: no CLI framework)
 in its own session (so a terminal's Ctrl-C reaches
 only the launcher, which then stops the children in order), with the kernel told to SIGTERM it if the
-launcher itself dies: no orphans, even after a SIGKILL of the launcher.
+launcher itself dies: no orphans, even after a SIGKILL of the launcher. Each child's output is read
+by the launcher: its last lines are kept in memory (so a child that fails can be shown failing, with
+its own words, even without ``--logs``) and written to ``DIR/<name>.log`` when a log folder is given.
 """
 
 from __future__ import annotations
@@ -16,8 +18,10 @@ import subprocess
 import sys
 import threading
 import time
+from collections import deque
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
+from typing import IO
 
 from .bus import keys
 from .bus.config import BusSettings
@@ -40,6 +44,33 @@ class Child:
     proc: subprocess.Popen[bytes]
     started: float = field(default_factory=time.monotonic)
     restarts: int = 0
+    tail: deque[str] = field(default_factory=lambda: deque(maxlen=TAIL_LINES))
+    reader: threading.Thread | None = None
+
+    def last_words(self, n: int = 4) -> str:
+        """The child's last lines of output, for an error message that says why it failed."""
+        if self.reader is not None and self.proc.poll() is not None:
+            self.reader.join(1.0)  # an exited child's last lines may still be in the pipe
+        lines = [ln for ln in self.tail if ln.strip()][-n:]
+        return "\n".join(f"    {self.name}: {ln}" for ln in lines)
+
+
+TAIL_LINES = 40
+
+
+def _pump(stream: IO[bytes], tail: deque[str], log_path: str | None) -> None:
+    """Read a child's output to its end: keep the last lines, and copy it all to its log file."""
+    log = open(log_path, "ab") if log_path else None  # noqa: SIM115 - closed below
+    try:
+        for raw in iter(stream.readline, b""):
+            tail.append(raw.decode(errors="replace").rstrip())
+            if log is not None:
+                log.write(raw)
+                log.flush()
+    finally:
+        stream.close()
+        if log is not None:
+            log.close()
 
 
 class Launcher:
@@ -63,22 +94,23 @@ class Launcher:
 
     def spawn(self, name: str, args: Sequence[str]) -> Child:
         argv = [sys.executable, "-m", "subsume.procs", *args]
-        out: int | object = subprocess.DEVNULL
+        log_path = None
         if self.log_dir:
             os.makedirs(self.log_dir, exist_ok=True)
-            out = open(os.path.join(self.log_dir, f"{name}.log"), "ab")  # noqa: SIM115 - owned by the child
+            log_path = os.path.join(self.log_dir, f"{name}.log")
         proc = subprocess.Popen(
             argv,
             env=self.env,
             stdin=subprocess.DEVNULL,
-            stdout=out,  # type: ignore[arg-type]
+            stdout=subprocess.PIPE,
             stderr=subprocess.STDOUT,
             start_new_session=True,
             preexec_fn=_die_with_parent,
         )
-        if hasattr(out, "close"):
-            out.close()
         child = Child(name, argv, proc)
+        if proc.stdout is not None:
+            child.reader = threading.Thread(target=_pump, args=(proc.stdout, child.tail, log_path), daemon=True)
+            child.reader.start()
         with self._lock:
             self.children[name] = child
         return child
@@ -193,9 +225,12 @@ class Supervisor:
         for name, rc in self.launcher.exited():
             if name in self.done or name in self._due:
                 continue
+            child = self.launcher.children[name]
             if rc not in (0, -signal.SIGTERM):
                 self.failed.add(name)
-            child = self.launcher.children[name]
+                words = child.last_words() if rc > 0 else ""  # a signal leaves no words of its own
+                if words:
+                    self.log(f"{name} failed (exit {rc}):\n{words}")
             if self.wants_restart(name, rc) and child.restarts < self.limit:
                 delay = 0.0 if child.restarts == 0 else min(self.max_backoff, self.backoff * 2 ** (child.restarts - 1))
                 self._due[name] = now + delay

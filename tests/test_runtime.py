@@ -291,3 +291,26 @@ def test_a_control_key_drops_a_message_of_another_kind_and_the_module_lives(rout
     assert p.poll() is None, "a wrong-kind message on a control key stopped the module"
     bus.put(kill, encode(Signal(1.0), Header("cli", 5, 0.0)), block=True)
     assert p.wait(10) == 0
+
+
+def test_up_shows_a_failing_childs_own_error(procs: Procs) -> None:
+    """A child that fails at start is named with its own last words, even without --logs."""
+    r = procs.run(
+        "up",
+        "level0",
+        "--backend",
+        "odrive",
+        "--hw",
+        "can_interface=virtual",
+        "--hw",
+        "channel=x",
+        "--hw",
+        "node_left=99",  # a misspelt entry: only the adapter knows the backend's settings
+        "--router-port",
+        str(procs.port),
+        env={"SUBSUME_ZENOH_CONNECT": ""},
+        timeout=60,
+    )
+    assert r.returncode != 0
+    assert "did not come up: robot (exit 2)" in r.stderr, r.stderr
+    assert "robot: error:" in r.stderr and "unknown entry node_left" in r.stderr, r.stderr

@@ -215,8 +215,10 @@ class Stack:
         if dead or missing:
             self.stop()
             what = ", ".join(f"{n} (exit {rc})" for n, rc in dead) or ", ".join(missing)
-            hint = f" (logs in {self.opts.log_dir})" if self.opts.log_dir else " (rerun with --logs DIR to see why)"
-            raise BusError(f"did not come up: {what}{hint}")
+            hint = f" (logs in {self.opts.log_dir})" if self.opts.log_dir else " (rerun with --logs DIR for all of it)"
+            said = [self.launcher.children[n].last_words() for n, _ in dead if n in self.launcher.children]
+            why = "".join(f"\n{w}" for w in said if w)
+            raise BusError(f"did not come up: {what}{hint}{why}")
 
     def stop(self) -> dict[str, int | None]:
         self.stopping.set()
