@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import contextlib
 import logging
+import re
 import threading
 import time
 from collections.abc import Callable
@@ -15,7 +16,7 @@ from typing import Any
 import zenoh
 
 from ..errors import BusError
-from .config import BusSettings, build, router_config
+from .config import DEFAULT_ROUTER, BusSettings, build, router_config
 
 log = logging.getLogger("subsume.bus")
 
@@ -67,6 +68,17 @@ class Publisher:
             self._pub.undeclare()
 
 
+def zenoh_reason(err: BaseException) -> str:
+    """Zenoh's error text as a user can act on it: without the Rust source locations and the
+    endpoint wrappers (the raw text goes to the log, at debug level)."""
+    raw = str(err)
+    log.debug("zenoh said: %s", raw)
+    text = re.sub(r"\s+at \S+\.rs:\d+\.?", "", raw)
+    text = re.sub(r"Single\(([^)]*)\)", r"\1", text)
+    text = re.sub(r"Unable to connect to any of \[([^\]]*)\]!?", r"nothing answered at \1", text)
+    return " ".join(text.split()).rstrip(".")
+
+
 class Bus:
     """One Zenoh session of one process."""
 
@@ -81,8 +93,10 @@ class Bus:
         try:
             return cls(zenoh.open(cfg))
         except zenoh.ZError as err:
+            where = ", ".join(settings.connect or ([] if settings.config_file else [DEFAULT_ROUTER]))
+            where = where or f"the endpoints of {settings.config_file}"
             raise BusError(
-                f"could not open a Zenoh session ({err}); is the router running? "
+                f"could not reach the Zenoh bus at {where} ({zenoh_reason(err)}); is the router running? "
                 f"Start one with `subsume router` or `subsume up`, or point --connect at it"
             ) from err
 
@@ -92,7 +106,10 @@ class Bus:
         try:
             return cls(zenoh.open(cfg))
         except zenoh.ZError as err:
-            raise BusError(f"could not open the router on {', '.join(listen)}: {err}") from err
+            raise BusError(
+                f"could not open the router on {', '.join(listen)}: {zenoh_reason(err)} "
+                f"(is another router or program using that port? pick another with --listen or --router-port)"
+            ) from err
 
     @property
     def zid(self) -> str:
@@ -102,7 +119,7 @@ class Bus:
         try:
             return Publisher(self._session.declare_publisher(key, express=express))
         except zenoh.ZError as err:
-            raise BusError(f"could not declare a publisher on {key!r}: {err}") from err
+            raise BusError(f"could not declare a publisher on {key!r}: {zenoh_reason(err)}") from err
 
     def put(self, key: str, payload: bytes, *, block: bool = False) -> None:
         """Publish once on ``key``. Zenoh drops a message when its send queue is full; with ``block``
@@ -113,7 +130,7 @@ class Bus:
             else:
                 self._session.put(key, payload)
         except zenoh.ZError as err:
-            raise BusError(f"put on {key!r} failed: {err}") from err
+            raise BusError(f"put on {key!r} failed: {zenoh_reason(err)}") from err
 
     def subscribe(self, key: str, handler: RawHandler) -> Any:
         """Call ``handler(key, payload)`` on Zenoh's thread for every sample on ``key``."""
@@ -130,7 +147,7 @@ class Bus:
         try:
             sub = self._session.declare_subscriber(key, on_sample)
         except zenoh.ZError as err:
-            raise BusError(f"could not subscribe to {key!r}: {err}") from err
+            raise BusError(f"could not subscribe to {key!r}: {zenoh_reason(err)}") from err
         self._keep.append(sub)
         return sub
 
@@ -150,7 +167,7 @@ class Bus:
         try:
             pub = self._session.declare_publisher(key)
         except zenoh.ZError as err:
-            raise BusError(f"could not watch for subscribers of {key!r}: {err}") from err
+            raise BusError(f"could not watch for subscribers of {key!r}: {zenoh_reason(err)}") from err
         listener = None
         try:
             listener = pub.declare_matching_listener(lambda status: seen.set() if status.matching else None)
@@ -159,7 +176,7 @@ class Bus:
                 seen.set()
             return seen.wait(timeout)
         except zenoh.ZError as err:
-            raise BusError(f"could not watch for subscribers of {key!r}: {err}") from err
+            raise BusError(f"could not watch for subscribers of {key!r}: {zenoh_reason(err)}") from err
         finally:
             for obj in (listener, pub):
                 with contextlib.suppress(zenoh.ZError, AttributeError):
@@ -169,7 +186,7 @@ class Bus:
         try:
             tok = self._session.liveliness().declare_token(key)
         except zenoh.ZError as err:
-            raise BusError(f"could not declare liveliness token {key!r}: {err}") from err
+            raise BusError(f"could not declare liveliness token {key!r}: {zenoh_reason(err)}") from err
         self._keep.append(tok)
         return tok
 
@@ -181,7 +198,7 @@ class Bus:
                 if reply.ok is not None:
                     found.append(str(reply.ok.key_expr))
         except zenoh.ZError as err:
-            raise BusError(f"liveliness query {key!r} failed: {err}") from err
+            raise BusError(f"liveliness query {key!r} failed: {zenoh_reason(err)}") from err
         return found
 
     def watch_alive(self, key: str, handler: LivelinessHandler, history: bool = True) -> Any:
@@ -197,7 +214,7 @@ class Bus:
         try:
             sub = self._session.liveliness().declare_subscriber(key, on_sample, history=history)
         except zenoh.ZError as err:
-            raise BusError(f"could not watch liveliness {key!r}: {err}") from err
+            raise BusError(f"could not watch liveliness {key!r}: {zenoh_reason(err)}") from err
         self._keep.append(sub)
         return sub
 

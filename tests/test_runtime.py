@@ -314,3 +314,20 @@ def test_up_shows_a_failing_childs_own_error(procs: Procs) -> None:
     assert r.returncode != 0
     assert "did not come up: robot (exit 2)" in r.stderr, r.stderr
     assert "robot: error:" in r.stderr and "unknown entry node_left" in r.stderr, r.stderr
+
+
+def test_zenoh_errors_reach_the_user_without_its_internals(procs: Procs, router: Procs) -> None:
+    """No Rust source path and no Single(...) wrapper: which endpoint, and what to do."""
+    import socket
+
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        free = s.getsockname()[1]
+    r = procs.run("ps", env={"SUBSUME_ZENOH_CONNECT": f"tcp/127.0.0.1:{free}"}, timeout=30)
+    assert r.returncode != 0
+    assert f"could not reach the Zenoh bus at tcp/127.0.0.1:{free}" in r.stderr, r.stderr
+    assert "is the router running?" in r.stderr
+    r2 = procs.run("router", "--listen", router.endpoint, timeout=30)  # that port is taken by the router
+    for out in (r.stderr, r2.stderr):
+        assert ".rs" not in out and "Single(" not in out, out
+    assert r2.returncode != 0 and f"could not open the router on {router.endpoint}" in r2.stderr, r2.stderr
