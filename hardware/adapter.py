@@ -119,10 +119,12 @@ class Adapter(BusProcess):
             self.drop("estop", err)
             # a garbled e-stop is treated as an e-stop: the safe reading of an unreadable message
             msg = EStop(True)
-        if isinstance(msg, EStop):
-            if msg.active and not self._estop:
-                self.counters["estops"] += 1
-            self._estop = msg.active
+        if not isinstance(msg, EStop):  # readable, and not an e-stop: a counted drop, like any wire's
+            self.drop("estop", f"{msg.kind} message on the e-stop key")
+            return
+        if msg.active and not self._estop:
+            self.counters["estops"] += 1
+        self._estop = msg.active
 
     def command(self) -> tuple[float, float]:
         """The motor command now: the sum of the inputs the watchdog still trusts."""

@@ -11,7 +11,7 @@ from conftest import Inbox, Procs
 from test_runtime import wait_alive, wait_for_status
 
 from subsume.bus import keys
-from subsume.bus.messages import EStop, Header, Velocity, encode
+from subsume.bus.messages import EStop, Header, Signal, Velocity, encode
 from subsume.bus.session import Bus
 
 FWD = keys.out("robot", "forward", "forward")
@@ -73,6 +73,15 @@ def test_estop_and_zero_on_shutdown(router: Procs, bus: Bus) -> None:
         bus.put(keys.estop("robot"), encode(EStop(False), Header("test", 1, 0.0)))
         n = len(motors.items)
         assert motors.wait(lambda items: any(m.v == 0.3 for _, _, m in items[n:]))  # type: ignore[attr-defined]
+        # a readable message of another kind is not an e-stop: a counted drop, the robot drives on;
+        # an unreadable one is taken as an e-stop (the safe reading of a garbled stop button)
+        bus.put(keys.estop("robot"), encode(Signal(1.0), Header("test", 2, 0.0)), block=True)
+        assert wait_for_status(bus, "robot", lambda s: s.counters["drops"] >= 1 and s.counters["estops"] == 1)
+        n = len(motors.items)
+        assert motors.wait(lambda items: sum(1 for _, _, m in items[n:] if m.v == 0.3) >= 3)  # type: ignore[attr-defined]
+        bus.put(keys.estop("robot"), b"\xc1 garbled", block=True)
+        n = len(motors.items)
+        assert motors.wait(lambda items: len(items) > n + 5 and all(m.v == 0 for _, _, m in items[-5:]))  # type: ignore[attr-defined]
         router.stop(ad)  # while the commands still come
     finally:
         d.halt.set()
