@@ -5,8 +5,8 @@ collisions by kind, the longest stall, rooms and doors reached, coverage. ``lock
 modules, wiring and mediation in one process (fast, no latency: the wide sweep); ``processes`` runs
 ``subsume sim run``, every module its own process on Zenoh, one run at a time (latency is part of
 why a robot gets hit). Results are appended to ``runs.jsonl`` as each run ends, so an interrupted
-bench resumes where it stopped; the table (CSV and JSON), the summary and a contact sheet of the
-worst runs are written from all runs kept.
+bench resumes where it stopped; the table (CSV and JSON), the summary (JSON and a Markdown table) and
+a contact sheet of the worst runs are written from all runs kept.
 """
 
 from __future__ import annotations
@@ -260,6 +260,7 @@ def write(rows: list[dict[str, Any]], out: Path, worst: int = 8) -> dict[str, di
             wr.writerows(flat)
     summary = summarise(rows)
     (out / "summary.json").write_text(json.dumps(summary, indent=2))
+    (out / "summary.md").write_text(markdown_summary(summary) + "\n")
     bad = sorted((r for r in rows if "error" not in r), key=badness, reverse=True)[:worst]
     if bad:
         contact_sheet(bad, out / "worst.png")
@@ -293,6 +294,26 @@ def contact_sheet(rows: list[dict[str, Any]], path: Path, cols: int = 4) -> None
     fig.tight_layout()
     fig.savefig(path, dpi=90)
     plt.close(fig)
+
+
+def markdown_summary(summary: dict[str, dict[str, Any]]) -> str:
+    """The summary as the README's table: one row per system, the issue's targets as columns."""
+    head = (
+        "| system | runs | static collisions | hit while not fleeing | hit while fleeing | runs into a mover "
+        "| longest stall | stalls > 60 s | >= 2 rooms (multi-room worlds) | mean coverage |"
+    )
+    lines = [head, "|" + " --- |" * 10]
+    for system, s in summary.items():
+        multi = s["multi_room_worlds"]
+        into = s["runs_robot_into_mover"]
+        lines.append(
+            f"| `{system}` | {s['runs']} | {s['static_collisions']} | {s['hit_while_not_fleeing']} | "
+            f"{s['hit_while_fleeing']} | {into} ({100.0 * into / (s['runs'] or 1):.1f} %) | "
+            f"{s['longest_stall_s']:.0f} s | {s['runs_stalled_over_limit']} | "
+            f"{s['reached_2_rooms']}/{multi} ({100.0 * s['reached_2_rooms'] / max(1, multi):.0f} %) | "
+            f"{100 * s['mean_coverage']:.0f} % |"
+        )
+    return "\n".join(lines)
 
 
 def format_summary(summary: dict[str, dict[str, Any]]) -> str:
