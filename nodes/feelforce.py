@@ -1,9 +1,12 @@
 """FEELFORCE: every sonar return is a repulsive force falling off as the square of its distance;
 the module sums them into one composite force vector (Brooks 1986, level 0).
 
-An echo that comes closer faster than the robot's own motion explains is something moving towards
-the robot: it is felt where it will be ``lookahead`` seconds from now, so that RUNAWAY (and AVOID,
-which adds this force to its goal) get the robot out of its way before it is close, not after.
+An echo that comes closer while the robot stands (nearly) still is something moving towards it: it is
+felt where it will be ``lookahead`` seconds from now, so that RUNAWAY (and AVOID, which adds this
+force to its goal) get the robot out of its way before it is close, not after. Only while the robot
+is still: when it moves, how a range changes depends on the shape of what echoes (driving along a
+wall leaves the ranges to it unchanged, unlike a post's), so the robot's own motion cannot be taken
+out of it reliably — and a moving robot is already getting away.
 """
 
 from __future__ import annotations
@@ -27,6 +30,7 @@ class Feelforce(Module):
         lookahead: float = 1.5  # feel an approaching echo where it will be this much later [s]; 0: off
         window: float = 0.5  # judge approach over this much time [s]
         approach: float = 0.1  # an echo closing faster than this [m/s] is approaching
+        still: float = 0.03  # the robot moved less than this over the window [m]: it stood still
         jump: float = 1.2  # faster than this is the beam finding another surface, not motion [m/s]
         near: float = 2.5  # only echoes nearer than this [m] are judged
 
@@ -35,7 +39,7 @@ class Feelforce(Module):
         self.past: deque[tuple[float, tuple[float, ...], Odometry | None]] = deque()
 
     def closing(self, ring: Sonar, odo: Odometry | None, now: float) -> list[float]:
-        """Each echo's own speed towards the robot [m/s], the robot's motion taken out (0 if not judged)."""
+        """Each echo's speed towards the robot standing still [m/s] (0 where not judged)."""
         n = len(ring.ranges)
         out = [0.0] * n
         self.past.append((now, ring.ranges, odo))
@@ -47,11 +51,12 @@ class Feelforce(Module):
             return out
         if abs(wrap_angle(odo.theta - odo0.theta)) > 0.15:
             return out  # the beams swept round: their ranges are of other things
-        ds = (odo.x - odo0.x) * math.cos(odo0.theta) + (odo.y - odo0.y) * math.sin(odo0.theta)
+        if math.hypot(odo.x - odo0.x, odo.y - odo0.y) > self.p.still:
+            return out  # moving: its own motion changes the ranges, by how much depends on the surface
         for i, (d, d0) in enumerate(zip(ring.ranges, old, strict=True)):
             if d >= min(self.p.near, ring.max_range) or d0 >= ring.max_range:
                 continue
-            c = (d0 - ds * math.cos(ring.angle0 + i * 2 * math.pi / n) - d) / dt
+            c = (d0 - d) / dt
             if self.p.approach < c < self.p.jump:
                 out[i] = c
         return out

@@ -274,4 +274,5 @@ def test_feelforce_feels_an_approaching_echo_where_it_will_be_but_not_its_own_mo
     drove = feel(Script(load_node("feelforce")(lookahead=1.5)), moving=True)
     plain = feel(Script(load_node("feelforce")(lookahead=0.0)), moving=False)
     assert drove[-1] == pytest.approx(plain[-1]), "the robot's own approach is not something coming"
+    assert came[0] == pytest.approx(plain[0]), "judged only over a window"
     assert came[-1] > 1.5 * plain[-1] and still.m.state == "approached"
