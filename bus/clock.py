@@ -46,14 +46,17 @@ class BusClock:
     def speed(self) -> float:
         return self._speed if self._sim_t is not None else 1.0
 
-    def on_payload(self, _key: str, payload: bytes) -> None:
-        """Clock subscriber handler; a malformed tick is ignored (it cannot move time)."""
+    def on_payload(self, _key: str, payload: bytes) -> str | None:
+        """Clock subscriber handler; a malformed tick, or another kind, cannot move time: it is
+        ignored, and what was wrong with it returned for the caller to count as a drop."""
         try:
             _, msg = decode(payload)
-        except MessageError:
-            return
-        if isinstance(msg, Clock):
-            self.tick(msg.t, msg.speed)
+        except MessageError as err:
+            return str(err)
+        if not isinstance(msg, Clock):
+            return f"{msg.kind} message on the clock key"
+        self.tick(msg.t, msg.speed)
+        return None
 
     def tick(self, t: float, speed: float) -> None:
         if self.mode == "wall":

@@ -84,7 +84,10 @@ class BusProcess:
     # -- control ---------------------------------------------------------------------------------
 
     def _on_clock(self, key: str, payload: bytes) -> None:
-        self.clock.on_payload(key, payload)
+        wrong = self.clock.on_payload(key, payload)
+        if wrong is not None:
+            self.drop("clock", wrong)
+            return
         self.wake.set()
 
     def _on_control(self, key: str, payload: bytes) -> None:

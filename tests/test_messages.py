@@ -217,3 +217,16 @@ def test_messages_compare_equal_only_to_their_own_kind_and_are_immutable() -> No
         Force(1.0, 2.0).x = 3.0  # type: ignore[misc]
     assert repr(Force(1.0, 2.0)) == "Force(x=1.0, y=2.0)"
     assert Force(y=2.0, x=1.0) == Force(1.0, 2.0)
+
+
+def test_the_clock_key_takes_clock_ticks_only() -> None:
+    """A tick that is malformed or of another kind cannot move time, and says why (a counted drop)."""
+    from subsume.bus.clock import BusClock
+    from subsume.bus.messages import Clock, Header, Heading, encode
+
+    clock = BusClock("sim")
+    assert clock.on_payload("k", encode(Heading(0.1, 1.0), Header("x", 0, 0.0))) == "heading message on the clock key"
+    assert clock.on_payload("k", b"\xc1") is not None
+    assert not clock.ready.is_set()
+    assert clock.on_payload("k", encode(Clock(5.0, 1.0), Header("robot", 1, 0.0))) is None
+    assert clock.ready.is_set() and clock.now() >= 5.0
