@@ -366,9 +366,13 @@ def _clearance(segs: np.ndarray, px: np.ndarray, py: np.ndarray) -> np.ndarray:
     return best
 
 
-def _segments(plan: Plan) -> np.ndarray:
-    w = worlds.parse(plan.data("draft", ""), "<generated>")
+def _outline(w: worlds.World) -> np.ndarray:
+    """The world's static outline as the simulator builds it (walls as slabs), shape (n, 4)."""
     return np.array([[*a, *b] for a, b in w.static_segments(2 * WALL_HALF)], dtype=float).reshape(-1, 4)
+
+
+def _segments(plan: Plan) -> np.ndarray:
+    return _outline(worlds.parse(plan.data("draft", ""), "<generated>"))
 
 
 def _box_segments(center: tuple[float, float], size: tuple[float, float], angle: float) -> np.ndarray:
@@ -541,7 +545,7 @@ def generate(seed: int, kind: str = "mixed") -> dict[str, Any]:
         }[kind]
         # movers first, on the bare floor plan; then furniture, clear of the start and of their lanes
         w = worlds.parse(plan.data("", ""), "<generated>")
-        floor = Floor(_segments(plan), w)
+        floor = Floor(_outline(w), w)
         if not _place_start(plan, rng, floor, movers > 0):
             continue
         _movers(plan, rng, floor, movers)
@@ -562,8 +566,7 @@ def generate(seed: int, kind: str = "mixed") -> dict[str, Any]:
 
 def check(w: worlds.World) -> list[str]:
     """What makes a world unfair to a robot: a start pose that is not free, a room it cannot reach."""
-    segs = np.array([[*a, *b] for a, b in w.static_segments(2 * WALL_HALF)], dtype=float).reshape(-1, 4)
-    floor = Floor(segs, w)
+    floor = Floor(_outline(w), w)
     x, y, _ = w.start
     problems = []
     if floor.at((x, y)) < ROBOT_RADIUS + 0.2:
