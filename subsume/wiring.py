@@ -11,7 +11,6 @@ wires; it never edits them. A system is its top layer file with everything below
     [modules.wander]                 # a module instance; node defaults to the instance name
     node = "wander"
     params = { period = 10.0 }
-    host = "robot"                   # where it runs (default "robot"); one mediator per host
     restart = "never"                # supervision by `subsume up`: never, on-failure, always
     priority = "normal"              # or "realtime" (SCHED_FIFO); default: the layer's priority
 
@@ -34,6 +33,8 @@ wires; it never edits them. A system is its top layer file with everything below
     module = "pathplan"
 
 The module ``robot`` is always there: it is the hardware adapter (``subsume.hardware.ports``).
+Where modules run is not the wiring's business but a deployment's (``subsume.deployment``): without
+one, every process runs on the one host ``robot``.
 Priority: a suppressor in a higher layer wins over one in a lower layer.
 """
 
@@ -208,15 +209,25 @@ def available() -> list[str]:
     return sorted(names)
 
 
-def load(name: str, robot: str = "robot") -> System:
-    """Load and check a system; any problem is a ConfigError naming the file and the entry."""
+def load(name: str, robot: str = "robot", deployment: str | None = None) -> System:
+    """Load and check a system, placed on the hosts of a ``deployment`` manifest if one is given (its
+    path; else ``$SUBSUME_DEPLOYMENT``, which a deployment's processes inherit, leniently: a process
+    re-routed to the system below may find layers named that it lacks); any problem is a ConfigError
+    naming the file and the entry."""
+    from . import deployment as deploy
+
     try:
         path = find(name)
     except FileNotFoundError:
         raise ConfigError(f"no system {name!r}; known systems: {', '.join(available())}", entry=name) from None
     builder = _Builder(robot)
     builder.add_file(path, [])
-    return builder.finish(path.stem)
+    system = builder.finish(path.stem)
+    if deployment:
+        deploy.load(deployment).apply(system)
+    elif os.environ.get(deploy.ENV):
+        deploy.load(os.environ[deploy.ENV]).apply(system, strict=False)
+    return system
 
 
 def below_file(name: str) -> str:
@@ -345,8 +356,15 @@ class _Builder:
                     entry=entry,
                 )
             for k in spec:
-                if k not in ("node", "params", "host", "restart", "priority"):
-                    raise ConfigError(f"unknown key {k!r} (node, params, host, restart, priority)", file=f, entry=entry)
+                if k == "host":
+                    raise ConfigError(
+                        "where a module runs belongs to a deployment, not to the wiring: assign it to a host "
+                        "in a deployment manifest (deploy/README.md) and drop `host` here",
+                        file=f,
+                        entry=f"{entry}.host",
+                    )
+                if k not in ("node", "params", "restart", "priority"):
+                    raise ConfigError(f"unknown key {k!r} (node, params, restart, priority)", file=f, entry=entry)
             node = spec.get("node", name)
             if not isinstance(node, str):
                 raise ConfigError("node must be a node name", file=f, entry=f"{entry}.node")
@@ -361,11 +379,6 @@ class _Builder:
                 cls.make_params(params)
             except ConfigError as err:
                 raise ConfigError(str(err).split(": ", 1)[-1], file=f, entry=f"{entry}.params") from None
-            host = spec.get("host", DEFAULT_HOST)
-            try:
-                keys.check_name(host, "host name")
-            except ConfigError as err:
-                raise ConfigError(str(err), file=f, entry=f"{entry}.host") from None
             restart = spec.get("restart", "never")
             if restart not in RESTART_POLICIES:
                 raise ConfigError(
@@ -374,7 +387,7 @@ class _Builder:
                     entry=f"{entry}.restart",
                 )
             prio = self._priority(spec.get("priority", priority), f, f"{entry}.priority")
-            self.modules[name] = ModuleSpec(name, node, cls, dict(params), host, layer, f, restart, prio)
+            self.modules[name] = ModuleSpec(name, node, cls, dict(params), DEFAULT_HOST, layer, f, restart, prio)
 
     def _port(self, ref: Any, direction: str, f: str, entry: str) -> tuple[str, type[Message]]:
         if not isinstance(ref, str) or ref.count(".") != 1:

@@ -14,9 +14,15 @@ SystemArg = Annotated[str, typer.Argument(help="System name (see `subsume system
 
 
 @errors
-def check(system: SystemArg) -> None:
-    """Validate a system without starting anything: exit 2 with the file and entry of the first problem."""
-    s = wiring.load(system)
+def check(
+    system: SystemArg,
+    deployment: Annotated[
+        str | None, typer.Option("--deployment", "-D", help="Also check a deployment manifest against it.")
+    ] = None,
+) -> None:
+    """Validate a system (and a deployment manifest) without starting anything: exit 2 with the file
+    and entry of the first problem."""
+    s = wiring.load(system, deployment=deployment)
     mods = [m for m in s.modules if m != wiring.ROBOT]
     med = s.mediated_inputs()
     typer.echo(
