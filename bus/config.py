@@ -35,6 +35,9 @@ ENV_CONFIG = "SUBSUME_ZENOH_CONFIG"
 ENV_MODE = "SUBSUME_ZENOH_MODE"
 ENV_CONNECT = "SUBSUME_ZENOH_CONNECT"
 ENV_LISTEN = "SUBSUME_ZENOH_LISTEN"
+ENV_SYSTEM = "SUBSUME_SYSTEM"  # the wiring file of the system a process belongs to
+ENV_DEPLOYMENT = "SUBSUME_DEPLOYMENT"  # the manifest a deployment's processes were started with
+ENV_DEPLOYMENT_HOST = "SUBSUME_DEPLOYMENT_HOST"  # the manifest's host a process runs as
 LEASE_MS = 1000
 
 
@@ -124,18 +127,31 @@ def _insert(cfg: zenoh.Config, key: str, value: object) -> None:
     cfg.insert_json5(key, json.dumps(value))
 
 
-def router_config(listen: Sequence[str], config_file: str | None = None) -> zenoh.Config:
-    """Config of the embedded router: listen on loopback only, no scouting."""
+#: How soon a router re-links to another host's router after a cut: first retry, longest wait [ms]
+RELINK_MS = (100, 500)
+
+
+def router_config(listen: Sequence[str], config_file: str | None = None, connect: Sequence[str] = ()) -> zenoh.Config:
+    """Config of the embedded router: listen on loopback only, no scouting. ``connect``: the routers
+    of other hosts, retried for ever, quickly (a healed link is used again within RELINK_MS[1])."""
     import zenoh
 
     try:
         cfg = zenoh.Config.from_file(config_file) if config_file else zenoh.Config()
         _insert(cfg, "mode", "router")
         _insert(cfg, "listen/endpoints", list(listen))
+        if connect:
+            _insert(cfg, "connect/endpoints", list(connect))
+            _insert(cfg, "connect/exit_on_failure", False)
+            _insert(cfg, "connect/timeout_ms", -1)
+            retry = {"period_init_ms": RELINK_MS[0], "period_max_ms": RELINK_MS[1], "period_increase_factor": 2.0}
+            _insert(cfg, "connect/retry", retry)
         if not config_file:
             _insert(cfg, "scouting/multicast/enabled", False)
             _insert(cfg, "transport/link/tx/lease", LEASE_MS)
             _insert(cfg, "transport/link/tx/keep_alive", 4)
     except zenoh.ZError as err:
-        raise ConfigError(f"bad router config: {err}", file=config_file, entry=f"listen={list(listen)}") from err
+        raise ConfigError(
+            f"bad router config: {err}", file=config_file, entry=f"listen={list(listen)} connect={list(connect)}"
+        ) from err
     return cfg

@@ -466,16 +466,19 @@ class Rewire(Message):
 
 @message("status")
 class Status(Message):
-    """A process's heartbeat: who and where it is, its state and its counters."""
+    """A process's heartbeat: who and where it is (the deployment's host and the machine), its state
+    and its counters."""
 
     module: str
     node: str
-    host: str
+    host: str  # the host of the deployment it runs as ("robot" without one)
+    machine: str  # the machine's hostname
     pid: int = rng(0, 2**31)
     started: float = rng(0.0)
     state: str
     counters: dict[str, float]
     sched: str  # "rt 10" for a real-time process (subsume.realtime), "" otherwise
+    deployment: str  # "SYSTEM_FILE MANIFEST" of a deployment (so a tool can tell who is missing), or ""
 
 
 @message("wires")

@@ -21,7 +21,7 @@ from ..realtime import label as sched_label
 from ..signals import stop_event_on_signals
 from . import keys
 from .clock import BusClock
-from .config import BusSettings
+from .config import ENV_DEPLOYMENT, ENV_DEPLOYMENT_HOST, ENV_SYSTEM, BusSettings
 from .mediation import SeqFilter
 from .messages import Header, Message, Rewire, Signal, Status, decode, decode_as, encode
 from .session import Bus, Publisher, RateLimitedLog
@@ -40,6 +40,11 @@ def hostname() -> str:
     return os.environ.get("SUBSUME_HOST") or socket.gethostname()
 
 
+def deployment_host() -> str:
+    """The deployment's host this process runs as (set by ``subsume up --host``)."""
+    return os.environ.get(ENV_DEPLOYMENT_HOST) or "robot"
+
+
 class BusProcess:
     """Base of module runners, the mediator and the hardware adapter."""
 
@@ -54,6 +59,11 @@ class BusProcess:
         self.boot = random.getrandbits(63)
         self.started = time.time()
         self._machine, self._pid = hostname(), os.getpid()  # once: the heartbeat should cost little
+        self._host = deployment_host()
+        # a deployment's processes say which system and manifest they belong to: a tool that hears one
+        # of them knows who else should be there (and shows the far ones unreachable, not absent)
+        dep = os.environ.get(ENV_DEPLOYMENT, "")
+        self._deployment = f"{os.environ.get(ENV_SYSTEM, '')} {dep}" if dep else ""
         self._sched = sched_label()
         self.counters: dict[str, float] = {"in": 0, "out": 0, "drops": 0}
         self.stop = threading.Event()
@@ -177,7 +187,16 @@ class BusProcess:
             return
         self._next_beat = now + HEARTBEAT
         st = Status(
-            self.name, self.node, self._machine, self._pid, self.started, self.state(), dict(self.counters), self._sched
+            self.name,
+            self.node,
+            self._host,
+            self._machine,
+            self._pid,
+            self.started,
+            self.state(),
+            dict(self.counters),
+            self._sched,
+            self._deployment,
         )
         self._status_pub.put(encode(st, self._header("status", self.clock.now())))
 

@@ -101,8 +101,8 @@ class Bus:
             ) from err
 
     @classmethod
-    def open_router(cls, listen: list[str], config_file: str | None = None) -> Bus:
-        cfg = router_config(listen, config_file)
+    def open_router(cls, listen: list[str], config_file: str | None = None, connect: list[str] | None = None) -> Bus:
+        cfg = router_config(listen, config_file, connect or [])
         try:
             return cls(zenoh.open(cfg))
         except zenoh.ZError as err:

@@ -188,13 +188,14 @@ def run_adapter(c: Common, a: AdapterOptions) -> int:
     return ad.run()
 
 
-def run_router(listen: list[str] | None, zenoh_config: str | None = None) -> int:
-    """Run a Zenoh router (the embedded default bus: loopback only, no scouting) until SIGTERM."""
+def run_router(listen: list[str] | None, zenoh_config: str | None = None, connect: list[str] | None = None) -> int:
+    """Run a Zenoh router (the embedded default bus: loopback only, no scouting) until SIGTERM;
+    ``connect``: other hosts' routers to link to (and to re-link to whenever a link comes back)."""
     from .bus.session import Bus
 
     setup_logging()
     endpoints = listen or [busconfig.DEFAULT_ROUTER]
-    bus = Bus.open_router(endpoints, zenoh_config)
+    bus = Bus.open_router(endpoints, zenoh_config, connect or [])
     log.info("router %s listening on %s", bus.zid, ", ".join(endpoints))
     done = threading.Event()
     stop_event_on_signals(done)
@@ -239,6 +240,7 @@ def _parser() -> argparse.ArgumentParser:
     common(a)
     r = sub.add_parser("router")
     r.add_argument("--listen", "-l", action="append", default=[])
+    r.add_argument("--connect", "-e", action="append", default=[])
     r.add_argument("--zenoh-config", default=os.environ.get(busconfig.ENV_CONFIG))
     return ap
 
@@ -247,7 +249,7 @@ def main(argv: list[str] | None = None) -> int:
     args = _parser().parse_args(argv)
     try:
         if args.cmd == "router":
-            return run_router(args.listen, args.zenoh_config)
+            return run_router(args.listen, args.zenoh_config, args.connect)
         c = Common(args.system, args.robot, args.clock, args.zenoh_config, args.mode, args.connect, args.listen)
         if args.cmd == "node":
             return run_node(c, args.module, args.param)

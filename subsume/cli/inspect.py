@@ -66,11 +66,21 @@ def snapshot(bus: object, robot: str, listen_for: float = 0.5) -> tuple[dict[str
             elif isinstance(msg, Wires):
                 wires[msg.host] = msg
 
-    sub = bus.subscribe(keys.status(robot), on_status)  # type: ignore[attr-defined]
-    alive = {keys.last_chunk(k) for k in bus.alive(keys.alive(robot))}  # type: ignore[attr-defined]
+    alive: set[str] = set()
+
+    def on_alive(key: str, up: bool) -> None:
+        with lock:
+            (alive.add if up else alive.discard)(keys.last_chunk(key))
+
+    # a liveliness subscriber with history hears every token there is at once, from this side of any
+    # cut link, where a liveliness query would wait out its timeout for a far router that is gone
+    subs = [
+        bus.subscribe(keys.status(robot), on_status),  # type: ignore[attr-defined]
+        bus.watch_alive(keys.alive(robot), on_alive, history=True),  # type: ignore[attr-defined]
+    ]
     time.sleep(listen_for)  # a window of heartbeats (every 0.2 s) to listen to: this is a sample, not a sync
-    alive |= {keys.last_chunk(k) for k in bus.alive(keys.alive(robot))}  # type: ignore[attr-defined]
-    sub.undeclare()
+    for sub in subs:
+        bus.unsubscribe(sub)  # type: ignore[attr-defined]
     with lock:
         names = alive | set(beats)
         procs = {
@@ -85,28 +95,58 @@ def _fmt_age(started: float) -> str:
     return f"{s // 3600}:{s % 3600 // 60:02d}:{s % 60:02d}"
 
 
-def render_ps(procs: dict[str, ProcInfo]) -> str:
+def expected(procs: dict[str, ProcInfo], robot: str) -> dict[str, str]:
+    """Process -> host of every process a deployment should have, from the system and manifest its
+    heard processes name in their heartbeats (none without a deployment, or if those files are not here)."""
+    from .. import deployment, wiring
+
+    said = {p.status.deployment for p in procs.values() if p.status is not None and p.status.deployment}
+    for item in sorted(said):
+        system, _, manifest = item.partition(" ")
+        try:
+            dep = deployment.load(manifest)
+            s = dep.apply(wiring.load(system, robot), strict=False)
+        except (ConfigError, OSError):
+            continue  # another checkout, or files moved: list only what is heard
+        out = {m: spec.host for m, spec in s.modules.items()}
+        for h in {spec.host for spec in s.modules.values()}:
+            out[f"mediator@{h}"] = h
+        return out
+    return {}
+
+
+def render_ps(procs: dict[str, ProcInfo], should: dict[str, str] | None = None) -> str:
+    """One row per process heard, and one per process the deployment should have but nobody heard:
+    ``unreachable`` when nothing of its host is heard (a cut link), ``gone`` when its host is."""
     lines = [
-        f"{'MODULE':<18} {'NODE':<10} {'HOST':<14} {'PID':>7} {'PRIO':>5} {'UPTIME':>8} {'IN':>7} {'OUT':>7} "
-        f"{'DROPS':>6}  STATE"
+        f"{'MODULE':<18} {'NODE':<10} {'HOST':<10} {'MACHINE':<12} {'PID':>7} {'PRIO':>5} {'UPTIME':>8} "
+        f"{'IN':>7} {'OUT':>7} {'DROPS':>6}  STATE"
     ]
-    for name in sorted(procs):
-        p = procs[name]
-        st = p.status
+    should = should or {}
+    heard_hosts = {p.status.host for p in procs.values() if p.status is not None and not p.stale}
+    for name in sorted(set(procs) | set(should)):
+        p = procs.get(name)
+        st = p.status if p is not None else None
         if st is None:
-            # alive on the bus but silent: frozen (SIGSTOP) or its loop is stuck
-            state = "STALE (alive, no heartbeat)" if p.alive else "gone"
-            lines.append(f"{name:<18} {'?':<10} {'?':<14} {'?':>7} {'?':>5} {'?':>8} {'':>23}  {state}")
+            host = should.get(name, "?")
+            if p is not None and p.alive:
+                state = "STALE (alive, no heartbeat)"  # frozen (SIGSTOP) or its loop is stuck
+            elif p is None and host not in heard_hosts:
+                state = f"unreachable (nothing on host {host} is heard)"
+            else:
+                state = "gone"
+            lines.append(f"{name:<18} {'?':<10} {host[:10]:<10} {'?':<12} {'?':>7} {'?':>5} {'?':>8} {'':>22}  {state}")
             continue
         c = st.counters
         state = st.state
-        if not p.alive:
+        if not p.alive:  # type: ignore[union-attr]
             state = "gone"
-        elif p.stale:
+        elif p.stale:  # type: ignore[union-attr]
             state = f"STALE ({state})"
         lines.append(
-            f"{name:<18} {st.node:<10} {st.host[:14]:<14} {st.pid:>7} {st.sched or '-':>5} {_fmt_age(st.started):>8} "
-            f"{int(c.get('in', 0)):>7} {int(c.get('out', 0)):>7} {int(c.get('drops', 0)):>6}  {state}"
+            f"{name:<18} {st.node:<10} {st.host[:10]:<10} {st.machine[:12]:<12} {st.pid:>7} {st.sched or '-':>5} "
+            f"{_fmt_age(st.started):>8} {int(c.get('in', 0)):>7} {int(c.get('out', 0)):>7} "
+            f"{int(c.get('drops', 0)):>6}  {state}"
         )
     return "\n".join(lines)
 
@@ -154,7 +194,7 @@ def ps(
     try:
         while True:
             procs, wires = snapshot(bus, robot)
-            out = render_ps(procs)
+            out = render_ps(procs, expected(procs, robot))
             for name in counters or []:
                 out += "\n\n" + render_counters(name, procs.get(name))
             if wires:

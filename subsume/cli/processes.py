@@ -115,7 +115,11 @@ def router(
     listen: Annotated[
         list[str] | None, typer.Option("--listen", "-l", help="Endpoint to listen on (repeatable).")
     ] = None,
+    connect: Annotated[
+        list[str] | None,
+        typer.Option("--connect", "-e", help="Another host's router to link to, and re-link after a cut (repeatable)."),
+    ] = None,
     zenoh_config: ZenohConfig = None,
 ) -> None:
     """Run a Zenoh router (the embedded default bus: loopback only, no scouting)."""
-    raise typer.Exit(procs.run_router(listen, zenoh_config))
+    raise typer.Exit(procs.run_router(listen, zenoh_config, connect))
