@@ -6,7 +6,7 @@ from typing import Annotated
 
 import typer
 
-from . import chaos, emulate, inspect, processes, systems, up
+from . import chaos, deploy, emulate, inspect, processes, systems, up
 from .common import Connect, Listen, Mode, Realtime, Robot, ZenohConfig, errors, settings
 
 app = typer.Typer(
@@ -36,6 +36,7 @@ app.command(rich_help_panel="Systems")(systems.graph)
 app.command(rich_help_panel="Systems")(systems.systems)
 
 app.add_typer(emulate.app, name="emulate", rich_help_panel="Hardware")
+app.add_typer(deploy.app, name="deploy", rich_help_panel="Run")
 
 sim_app = typer.Typer(help="Run control systems in the simulator, score and plot the runs.", no_args_is_help=True)
 app.add_typer(sim_app, name="sim", rich_help_panel="Run")

@@ -24,7 +24,7 @@ from typing import Annotated, Any
 
 import typer
 
-from .. import realtime, wiring
+from .. import deployment, realtime, wiring
 from ..bus import config as busconfig
 from ..bus import keys
 from ..bus.config import BusSettings
@@ -98,6 +98,7 @@ class Options:
     hw_config: str | None = None
     hw_args: list[str] = field(default_factory=list)  # --hw KEY=VALUE for the adapter
     realtime: bool = True  # False: every process at normal priority (subsume.realtime)
+    deployment: str | None = None  # a manifest (subsume.deployment): then hosts names its one host
 
 
 class Stack:
@@ -105,10 +106,30 @@ class Stack:
 
     def __init__(self, opts: Options, bus_settings: BusSettings) -> None:
         self.opts = opts
-        self.system = wiring.load(opts.system, opts.robot)
+        dep = deployment.load(opts.deployment) if opts.deployment else None
+        if dep is not None and len(opts.hosts) != 1:
+            raise ConfigError(
+                f"with --deployment, say which of its hosts this machine is: --host {' | --host '.join(dep.hosts)}",
+                entry="--host",
+            )
+        for h in opts.hosts:
+            deployment.host_or_error(dep, h)
+        self.deployment = dep
+        self.system = wiring.load(opts.system, opts.robot, opts.deployment)
         self.file = self.system.files[-1]
         self.settings = bus_settings
         hosts = opts.hosts or self.system.hosts()
+        self.router_listen = [f"tcp/127.0.0.1:{opts.port}"]
+        self.router_connect: list[str] = []
+        configured = bool(bus_settings.config_file or bus_settings.connect or bus_settings.mode)
+        if dep is not None and not configured:
+            me = dep.hosts[hosts[0]]
+            if me.router:  # this host's router links to the other hosts'; its processes are peers on it
+                self.router_listen += me.listen
+                self.router_connect = me.connect
+                opts.router = True if opts.router is None else opts.router
+            else:
+                self.settings = dep.settings(me.name)
         self.modules = [m for m, spec in self.system.modules.items() if m != wiring.ROBOT and spec.host in hosts]
         # a mediator on every host that runs modules, even with nothing to mediate yet: a layer attached
         # later may suppress a wire into one of them
@@ -116,9 +137,9 @@ class Stack:
         self.run_adapter = self.system.modules[wiring.ROBOT].host in hosts
         start_router = opts.router
         if start_router is None:
-            start_router = not (bus_settings.config_file or bus_settings.connect or opts.attach)
+            start_router = not (self.settings.config_file or self.settings.connect or opts.attach)
         self.start_router = start_router
-        if opts.attach and not (bus_settings.config_file or bus_settings.connect):
+        if opts.attach and not (self.settings.config_file or self.settings.connect):
             self.settings.connect = [f"tcp/127.0.0.1:{opts.port}"]  # the bus of the `subsume up` below
         if start_router:
             if not _port_free(opts.port):
@@ -129,6 +150,10 @@ class Stack:
                 )
             self.settings.connect = [f"tcp/127.0.0.1:{opts.port}"]
         env = {"SUBSUME_CLOCK": opts.clock}
+        if dep is not None:
+            env[deployment.ENV] = str(Path(dep.file).resolve())
+            env[deployment.ENV_HOST] = hosts[0]
+            env[busconfig.ENV_SYSTEM] = str(Path(self.file).resolve())
         if not opts.realtime:
             env[realtime.ENV] = "off"
         realtime.wanted({**os.environ, **env})  # a bad SUBSUME_REALTIME fails here, not in every process
@@ -149,7 +174,9 @@ class Stack:
         t0 = time.monotonic()
         L = self.launcher
         if self.start_router:
-            L.spawn("router", ["router", "--listen", f"tcp/127.0.0.1:{self.opts.port}"])
+            args = [a for e in self.router_listen for a in ("--listen", e)]
+            args += [a for e in self.router_connect for a in ("--connect", e)]
+            L.spawn("router", ["router", *args])
             _wait_listening(self.opts.port, 10.0, L)
         # a peer like the children, so that it hears their heartbeats over direct links even while the
         # router restarts (a client would go deaf, and the supervisor could not tell hung from unheard)
@@ -324,7 +351,18 @@ def run_sim(
 
 
 SystemArg = Annotated[str, typer.Argument(help="System name (see `subsume systems`) or wiring file.")]
-Host = Annotated[list[str] | None, typer.Option("--host", help="Start only the modules of this host (repeatable).")]
+Host = Annotated[
+    list[str] | None,
+    typer.Option("--host", help="Start only this host's share of the system (with --deployment: one)."),
+]
+DeploymentOpt = Annotated[
+    str | None,
+    typer.Option(
+        "--deployment",
+        "-D",
+        help="A deployment manifest (deploy/*.toml): which hosts run which layers; see `subsume deploy plan`.",
+    ),
+]
 RouterOpt = Annotated[
     bool | None,
     typer.Option("--router/--no-router", help="Start the embedded router (default: unless a bus is configured)."),
@@ -346,6 +384,7 @@ def up(
     seed: Annotated[int, typer.Option("--seed")] = 0,
     speed: Annotated[float, typer.Option("--speed", help="Sim seconds per wall second.")] = 1.0,
     host: Host = None,
+    deployment_: DeploymentOpt = None,
     router: RouterOpt = None,
     port: Port = busconfig.DEFAULT_PORT,
     logs: Logs = None,
@@ -378,6 +417,7 @@ def up(
     opts = Options(system, robot, host or [], router, port, backend, world, seed, speed, log_dir=logs, attach=attach)
     opts.hw_config, opts.hw_args = hw_config, hw_args(port_, can_interface, channel, hw)
     opts.realtime = realtime_
+    opts.deployment = deployment_
     below = wiring.below_file(system) if attach else None
     stack = Stack(opts, settings(zenoh_config, mode, connect, listen))
     stop = threading.Event()

@@ -1,0 +1,181 @@
+"""``subsume deploy``: a control system over several hosts, from a deployment manifest."""
+
+from __future__ import annotations
+
+from typing import Annotated
+
+import typer
+
+from .. import deployment, wiring
+from ..deployment import Deployment
+from ..errors import ConfigError
+from ..wiring import System
+from .common import Connect, Listen, Mode, Robot, ZenohConfig, errors
+
+app = typer.Typer(help="Run a control system over several hosts (deployment manifests).", no_args_is_help=True)
+
+ManifestArg = Annotated[str, typer.Argument(help="A deployment manifest, e.g. deploy/explore-two-hosts.toml.")]
+SystemOpt = Annotated[
+    str | None, typer.Option("--system", "-s", help="The system to place (default: the manifest's `system`).")
+]
+
+
+def placed(manifest: str, system: str | None) -> tuple[Deployment, System]:
+    """The manifest and the system it places, checked against each other (ConfigError: exit 2)."""
+    dep = deployment.load(manifest)
+    name = system or dep.system
+    if name is None:
+        raise ConfigError("the manifest names no system: pass --system", file=manifest, entry="system")
+    return dep, wiring.load(name, deployment=manifest)
+
+
+def render_plan(dep: Deployment, s: System, system_arg: str) -> str:
+    """Per host: how it joins the bus, what it starts, what its mediator mediates; then what crosses."""
+    lines = [f"{dep.file}: {s.name} on {len(dep.hosts)} hosts; the adapter and all not assigned on {dep.robot!r}"]
+    for h in dep.hosts.values():
+        mods = [m for m, spec in s.modules.items() if spec.host == h.name and m != wiring.ROBOT]
+        if h.router:
+            how = f"its router listens on {', '.join(h.listen)}"
+            how += f" and links to {', '.join(h.connect)}" if h.connect else ""
+            how += "; its processes are peers on it"
+        else:
+            how = f"{h.mode or 'peer'} of {', '.join(h.connect) or 'the bus of ' + str(h.zenoh_config)}"
+        lines += ["", f"host {h.name}: {how}"]
+        starts = (["router"] if h.router else []) + ([f"mediator@{h.name}"] if mods or h.name == dep.robot else [])
+        starts += mods + (["robot (the hardware adapter)"] if h.name == dep.robot else [])
+        lines.append(f"  starts   {', '.join(starts)}")
+        for inp in s.mediated_inputs(h.name):
+            sup = ", ".join(f"{x.by} (T {x.T:g} s)" for x in inp.suppressors)
+            lines.append(f"  mediates {inp.sink} ← {inp.original or '-'}" + (f", suppressed by {sup}" if sup else ""))
+        lines.append(f"  type     subsume up {system_arg} --deployment {dep.file} --host {h.name}")
+    cross = deployment.crossings(s)
+    lines += ["", f"crossing hosts: {len(cross)}"]
+    for c in cross:
+        via = f" via {c.via}" if c.via else ""
+        lines.append(f"  {c.source:<20} → {c.sink:<22} {c.how:<8} {c.source_host} → {c.sink_host}{via}")
+    return "\n".join(lines)
+
+
+@app.command("plan")
+@errors
+def plan(manifest: ManifestArg, system: SystemOpt = None) -> None:
+    """Print, per host, the processes it starts, the wires that cross hosts and which mediator
+    mediates each mediated input — nothing is started."""
+    dep, s = placed(manifest, system)
+    typer.echo(render_plan(dep, s, system or s.name))
+
+
+@app.command("watch")
+@errors
+def watch(
+    out: Annotated[str, typer.Option("--out", "-o", help="Write the events here (JSON lines).")] = "timeline.jsonl",
+    duration: Annotated[float, typer.Option("--duration", "-d", help="Stop after this many seconds (0: Ctrl-C).")] = 0,
+    wait: Annotated[float, typer.Option("--wait", help="Keep trying this long to reach a bus not up yet [s].")] = 30,
+    robot: Robot = "robot",
+    zenoh_config: ZenohConfig = None,
+    mode: Mode = None,
+    connect: Connect = None,
+    listen: Listen = None,
+) -> None:
+    """Record, from this host's side, who controls each mediated wire (every message the mediators
+    pass), the heartbeats heard and liveliness: `subsume deploy timeline` plots it."""
+    import threading
+    import time
+
+    from ..errors import BusError
+    from ..signals import stop_event_on_signals
+    from ..timeline import Recorder
+    from .inspect import _client
+
+    stop = threading.Event()
+    restore = stop_event_on_signals(stop)
+    deadline = time.monotonic() + wait
+    while True:
+        try:
+            bus = _client(zenoh_config, mode, connect, listen)
+            break
+        except BusError:
+            if time.monotonic() > deadline or stop.wait(0.2):  # the router is not up yet: try again
+                raise
+    try:
+        with open(out, "a") as f:
+            rec = Recorder(bus, robot, f)
+            typer.echo(f"recording {robot}'s wires into {out} (Ctrl-C stops)", err=True)
+            stop.wait(duration or None)
+            typer.echo(f"{dict(rec.counts)}", err=True)
+    finally:
+        restore.restore()
+        bus.close()
+
+
+@app.command("timeline")
+@errors
+def timeline_plot(
+    recording: Annotated[str, typer.Argument(help="A recording of `subsume deploy watch`.")],
+    out: Annotated[str, typer.Option("--out", "-o", help="The plot (PNG).")] = "timeline.png",
+) -> None:
+    """Plot who controlled each mediated wire, second by second."""
+    from .. import timeline
+
+    rows = timeline.load(recording)
+    if not rows:
+        raise ConfigError("no events recorded", file=recording)
+    timeline.plot(rows, out, rows[0]["t"], rows[-1]["t"])
+    typer.echo(f"plot: {out}")
+
+
+@app.command("try")
+@errors
+def try_two_hosts(
+    system: Annotated[
+        str, typer.Option("--system", "-s", help="The system; its top layer runs off board.")
+    ] = "explore",
+    outage: Annotated[float, typer.Option("--outage", help="How long the link stays cut [s].")] = 10.0,
+    out: Annotated[str, typer.Option("--out", "-o", help="Logs, the recording and the plot go here.")] = "two-hosts",
+) -> None:
+    """Two hosts in network namespaces on this machine (root): the robot runs the adapter and the lower
+    layers, a workstation the top layer; the link is cut and healed. Prints what the robot's side sees
+    and plots who controlled each wire."""
+    import time
+    from pathlib import Path
+
+    from .. import partition, timeline
+    from ..netns import NetnsUnavailable, TwoHosts
+
+    try:
+        net = TwoHosts()
+    except NetnsUnavailable as err:
+        typer.echo(f"cannot make two hosts here: {err}", err=True)
+        raise typer.Exit(1) from None
+    d = partition.Deployed(net, Path(out), system)
+    try:
+        typer.echo(f"hosts: {net.robot.ns} ({net.robot.ip}), {net.offboard.ns} ({net.offboard.ip}); logs in {out}/")
+        d.start()
+        typer.echo(f"both hosts up: robot {', '.join(d.robot_procs)}; offboard {', '.join(d.off_procs)}")
+        time.sleep(10.0)  # let the robot drive a while under both hosts' layers: a demonstration, not a sync
+        typer.echo(net.subsume(net.robot, "ps").stdout)
+        cut = d.mark("cut")
+        net.cut()
+        typer.echo(f"link cut; `subsume ps` on the robot {0.5:.1f} s later:")
+        time.sleep(0.5)
+        typer.echo(net.subsume(net.robot, "ps").stdout)
+        time.sleep(max(0.0, outage - (time.monotonic() - cut)))
+        typer.echo(net.subsume(net.robot, "wires").stdout)
+        heal = d.mark("heal")
+        net.heal()
+        typer.echo("link healed")
+        time.sleep(10.0)
+        end = d.mark("end")
+        rows = d.rows()
+        o = partition.outage(d, rows, cut, heal, end)
+        typer.echo(
+            f"cut: off-board last heard {o.far_silent_s}s after; the robot's layers held every wire "
+            f"{o.released_s}s after (T = {d.T:g} s)\nheal: off-board heard {o.rejoined_s}s after, level 2 "
+            f"in control {o.level2_back_s}s after\ncollisions {o.collisions}; robot processes restarted: "
+            f"{', '.join(o.restarted) or 'none'}"
+        )
+        png = Path(out) / "timeline.png"
+        timeline.plot(rows, png, cut - 10.0, end, d.marks, f"{system} over two hosts: the link cut and healed")
+        typer.echo(f"timeline: {png}")
+    finally:
+        net.close()

@@ -1,0 +1,159 @@
+"""Two hosts for real: network namespaces joined by a veth pair, each host's share started with
+`subsume up --deployment MANIFEST --host NAME` as a team would type it, the link cut, healed, slowed
+and delayed while the robot drives in the suite.
+
+The processes live for the whole module (starting 17 of them takes a while); they run under a tag of
+their own, and the fixture's teardown kills whatever is left in the namespaces and removes them, on
+failure too. Skipped, with the reason, where the OS refuses network namespaces (not root, no `ip`).
+"""
+
+from __future__ import annotations
+
+import itertools
+import os
+import sys
+import time
+from collections.abc import Iterator
+from pathlib import Path
+from typing import Any
+
+import pytest
+from conftest import TAG
+
+from subsume import netns, partition, timeline
+
+WHY_NOT = netns.available()
+pytestmark = [
+    pytest.mark.skipif(WHY_NOT is not None, reason=f"two-host tests need network namespaces: {WHY_NOT}"),
+    pytest.mark.timeout(300),
+]
+
+
+@pytest.fixture(scope="module")
+def hosts(tmp_path_factory: pytest.TempPathFactory) -> Iterator[partition.Deployed]:
+    net = netns.TwoHosts()
+    net.env[TAG] = os.environ[TAG] + "-two-hosts"  # they outlive each test on purpose; close() is their cleanup
+    d = partition.Deployed(net, tmp_path_factory.mktemp("two-hosts"))
+    try:
+        d.start()
+        yield d
+    finally:
+        net.close()
+        for h in (net.robot, net.offboard):
+            assert netns._ip("netns", "pids", h.ns).stdout.strip() == "", f"processes left in {h.ns}"
+
+
+def holder(rows: list[dict[str, Any]], after: float, sink: str, who: set[str]) -> dict[str, Any] | None:
+    """The first view of the robot's mediator after ``after`` in which a module of ``who`` holds ``sink``."""
+    for r in rows:
+        if (
+            r["t"] > after
+            and r["k"] == "wires"
+            and r["host"] == "robot"
+            and r["control"].get(sink, "").split(".")[0] in who
+        ):
+            return r
+    return None
+
+
+def wait_holder(d: partition.Deployed, after: float, sink: str, who: set[str], timeout: float) -> dict[str, Any]:
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        r = holder(d.rows(), after, sink, who)
+        if r is not None:
+            return r
+        time.sleep(0.2)  # polling the recording another process appends to
+    raise AssertionError(f"{sorted(who)} never held {sink} within {timeout:.0f} s (see {d.recording})")
+
+
+def ps_rows(out: str) -> dict[str, list[str]]:
+    return {line.split()[0]: line.split() for line in out.splitlines()[1:] if line.strip() and "WIRE" not in line}
+
+
+def test_a_cut_link_leaves_the_robot_on_its_own_layers_and_a_heal_rejoins_without_restarts(
+    hosts: partition.Deployed,
+) -> None:
+    d, net = hosts, hosts.net
+    off = set(d.off_procs)
+    wait_holder(d, 0.0, "avoid.attract", {"pathplan"}, 120)  # level 2, off board, steers the robot
+    before = d.rows()
+    cut = d.mark("cut")
+    net.cut()
+    ps = net.subsume(net.robot, "ps")
+    seen = ps_rows(ps.stdout)
+    for p in d.robot_procs:
+        assert p in seen and "unreachable" not in seen[p] and "gone" not in seen[p], ps.stdout
+    for p in d.off_procs:
+        assert p in seen and "unreachable" in seen[p], ps.stdout  # shown, and as cut off, not absent
+    assert seen["freespace"][2] == "offboard"
+    released = wait_holder(d, cut, "avoid.attract", {"wander"}, d.T + 5)  # the suppression expires
+    gone = d.wait_for(cut, 10, k="alive", up=False, proc=frozenset(off))  # the lease notices the far host
+    heal = d.mark("heal")
+    net.heal()
+    back = d.wait_heard(d.off_procs, heal, 30)
+    wait_holder(d, heal, "avoid.attract", {"pathplan"}, 90)  # level 2 takes its wire again
+    end = d.mark("end")
+    rows = d.rows()
+    o = partition.outage(d, rows, cut, heal, end)
+    assert o.restarted == [], f"robot processes restarted: {o.restarted}"
+    assert o.collisions == 0
+    pid0 = {r["proc"]: r["pid"] for r in before if r["k"] == "beat" and r["proc"] in off}
+    pid1 = {r["proc"]: r["pid"] for r in rows if r["k"] == "beat" and r["proc"] in off and r["t"] > heal}
+    assert pid0 == pid1, "off-board processes were restarted, not rejoined"
+    assert released["t"] < heal and gone["t"] < heal and back > heal
+    print(f"released {released['t'] - cut:.2f} s after the cut (T {d.T:g} s), {o}")
+
+
+def test_a_slow_and_a_late_link_leave_level_0_untouched(hosts: partition.Deployed) -> None:
+    d, net = hosts, hosts.net
+    t0 = d.mark("slow")
+    net.slow("256kbit")
+    try:
+        time.sleep(15.0)  # a window to observe under the slow link: what is measured is in the recording
+    finally:
+        net.unslow()
+    t1 = d.mark("fast")
+    late_slow = partition.lateness(d, d.rows(), t0, t1)
+    relay = net.start(
+        net.robot,
+        [sys.executable, "-m", "subsume.netns", f"{netns.ROBOT_IP}:{partition.RELAY_PORT}", f"{netns.ROBOT_IP}:7447",
+         "0.05", "0.02"],
+        log=d.dir / "relay.log",
+    )  # fmt: skip
+    d.restart_offboard("late")
+    t2 = d.mark("late")
+    wait_holder(d, t2, "avoid.attract", {"pathplan"}, 90)  # level 2 steers over the late link
+    time.sleep(5.0)  # a window of control over the late link, observed in the recording
+    t3 = d.mark("late end")
+    rows = d.rows()
+    late = partition.lateness(d, rows, t2, t3)
+    assert late and min(late) >= 0.07, f"messages over a 50 ms-each-way link came {late} s late"
+    for name, a, b in (("slow", t0, t1), ("late", t2, t3)):
+        beats = sorted(r["t"] for r in rows if r["k"] == "beat" and r["proc"] == "feelforce" and a <= r["t"] <= b)
+        gaps = [y - x for x, y in itertools.pairwise(beats)]
+        assert beats and max(gaps, default=0) < 1.0, f"level 0 went quiet on the {name} link: gaps {gaps}"
+    o = partition.outage(d, rows, t0, t3, t3)
+    assert o.collisions == 0 and o.restarted == []
+    net.stop(relay)
+    d.restart_offboard("direct")
+    print(f"slow: {len(late_slow)} level-2 messages; late: median {sorted(late)[len(late) // 2]:.3f} s")
+
+
+def test_the_tools_work_across_hosts(hosts: partition.Deployed) -> None:
+    d, net = hosts, hosts.net
+    for here, there, machine in ((net.robot, "freespace", "workstation"), (net.offboard, "feelforce", "robot-pc")):
+        ps = net.subsume(here, "ps")
+        row = ps_rows(ps.stdout)[there]
+        assert row[2] in ("robot", "offboard") and row[3] == machine, ps.stdout
+    w = net.subsume(net.offboard, "wires")
+    assert "avoid.attract" in w.stdout and "robot" in w.stdout, w.stdout
+    e = net.subsume(net.robot, "echo", "freespace.freeway", "-n", "1")  # off board -> robot
+    assert e.returncode == 0 and "goal" in e.stdout, e.stdout + e.stderr
+    e = net.subsume(net.offboard, "echo", "robot.odometry", "-n", "1")  # robot -> off board
+    assert e.returncode == 0 and "odometry" in e.stdout, e.stdout + e.stderr
+    t = time.monotonic()
+    k = net.subsume(net.robot, "kill", "giveup")  # typed on the robot, obeyed on the workstation
+    assert k.returncode == 0, k.stdout + k.stderr
+    d.wait_for(t, 15, k="alive", up=False, proc="giveup")
+    assert Path(d.dir / "logs-offboard").is_dir()
+    assert timeline.first(d.rows(), t, k="alive", up=False, proc=frozenset(d.robot_procs)) is None
