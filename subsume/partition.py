@@ -117,9 +117,28 @@ class Deployed:
             time.sleep(0.1)  # polling the recording file, as above
         raise TimeoutError(f"no {match} on the robot within {timeout:.0f} s")
 
+    def wait_holder(self, after: float, sink: str, who: set[str], timeout: float) -> dict[str, Any]:
+        """Until the robot's mediator says a module of ``who`` holds ``sink``; that view of it."""
+        deadline = time.monotonic() + timeout
+        while time.monotonic() < deadline:
+            r = holder(self.rows(), after, sink, who)
+            if r is not None:
+                return r
+            time.sleep(0.2)  # polling the recording, as above
+        raise TimeoutError(f"{sorted(who)} never held {sink} within {timeout:.0f} s (see {self.recording})")
+
     def mark(self, name: str) -> float:
         self.marks[name] = t = time.monotonic()
         return t
+
+
+def holder(rows: list[dict[str, Any]], after: float, sink: str, who: set[str]) -> dict[str, Any] | None:
+    """The first view of the robot's mediator after ``after`` in which a module of ``who`` holds ``sink``."""
+    for r in rows:
+        mine = r["t"] > after and r["k"] == "wires" and r["host"] == "robot"
+        if mine and r["control"].get(sink, "").split(".")[0] in who:
+            return r
+    return None
 
 
 @dataclass

@@ -15,7 +15,6 @@ import sys
 import time
 from collections.abc import Iterator
 from pathlib import Path
-from typing import Any
 
 import pytest
 from conftest import TAG
@@ -43,29 +42,6 @@ def hosts(tmp_path_factory: pytest.TempPathFactory) -> Iterator[partition.Deploy
             assert netns._ip("netns", "pids", h.ns).stdout.strip() == "", f"processes left in {h.ns}"
 
 
-def holder(rows: list[dict[str, Any]], after: float, sink: str, who: set[str]) -> dict[str, Any] | None:
-    """The first view of the robot's mediator after ``after`` in which a module of ``who`` holds ``sink``."""
-    for r in rows:
-        if (
-            r["t"] > after
-            and r["k"] == "wires"
-            and r["host"] == "robot"
-            and r["control"].get(sink, "").split(".")[0] in who
-        ):
-            return r
-    return None
-
-
-def wait_holder(d: partition.Deployed, after: float, sink: str, who: set[str], timeout: float) -> dict[str, Any]:
-    deadline = time.monotonic() + timeout
-    while time.monotonic() < deadline:
-        r = holder(d.rows(), after, sink, who)
-        if r is not None:
-            return r
-        time.sleep(0.2)  # polling the recording another process appends to
-    raise AssertionError(f"{sorted(who)} never held {sink} within {timeout:.0f} s (see {d.recording})")
-
-
 def ps_rows(out: str) -> dict[str, list[str]]:
     return {line.split()[0]: line.split() for line in out.splitlines()[1:] if line.strip() and "WIRE" not in line}
 
@@ -75,7 +51,7 @@ def test_a_cut_link_leaves_the_robot_on_its_own_layers_and_a_heal_rejoins_withou
 ) -> None:
     d, net = hosts, hosts.net
     off = set(d.off_procs)
-    wait_holder(d, 0.0, "avoid.attract", {"pathplan"}, 120)  # level 2, off board, steers the robot
+    d.wait_holder(0.0, "avoid.attract", {"pathplan"}, 120)  # level 2, off board, steers the robot
     before = d.rows()
     cut = d.mark("cut")
     net.cut()
@@ -86,12 +62,12 @@ def test_a_cut_link_leaves_the_robot_on_its_own_layers_and_a_heal_rejoins_withou
     for p in d.off_procs:
         assert p in seen and "unreachable" in seen[p], ps.stdout  # shown, and as cut off, not absent
     assert seen["freespace"][2] == "offboard"
-    released = wait_holder(d, cut, "avoid.attract", {"wander"}, d.T + 5)  # the suppression expires
+    released = d.wait_holder(cut, "avoid.attract", {"wander"}, d.T + 5)  # the suppression expires
     gone = d.wait_for(cut, 10, k="alive", up=False, proc=frozenset(off))  # the lease notices the far host
     heal = d.mark("heal")
     net.heal()
     back = d.wait_heard(d.off_procs, heal, 30)
-    wait_holder(d, heal, "avoid.attract", {"pathplan"}, 90)  # level 2 takes its wire again
+    d.wait_holder(heal, "avoid.attract", {"pathplan"}, 90)  # level 2 takes its wire again
     end = d.mark("end")
     rows = d.rows()
     o = partition.outage(d, rows, cut, heal, end)
@@ -122,7 +98,7 @@ def test_a_slow_and_a_late_link_leave_level_0_untouched(hosts: partition.Deploye
     )  # fmt: skip
     d.restart_offboard("late")
     t2 = d.mark("late")
-    wait_holder(d, t2, "avoid.attract", {"pathplan"}, 90)  # level 2 steers over the late link
+    d.wait_holder(t2, "avoid.attract", {"pathplan"}, 90)  # level 2 steers over the late link
     time.sleep(5.0)  # a window of control over the late link, observed in the recording
     t3 = d.mark("late end")
     rows = d.rows()

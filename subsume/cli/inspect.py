@@ -69,11 +69,12 @@ def snapshot(bus: object, robot: str, listen_for: float = 0.5) -> tuple[dict[str
     alive: set[str] = set()
 
     def on_alive(key: str, up: bool) -> None:
-        with lock:
-            (alive.add if up else alive.discard)(keys.last_chunk(key))
+        if up:  # seen alive within the window counts (a frozen process's lease may run out meanwhile)
+            with lock:
+                alive.add(keys.last_chunk(key))
 
-    # a liveliness subscriber with history hears every token there is at once, from this side of any
-    # cut link, where a liveliness query would wait out its timeout for a far router that is gone
+    # a liveliness subscriber with history hears the live tokens at once, from this side of any cut
+    # link, where a liveliness query would wait out its timeout for a far router that is gone
     subs = [
         bus.subscribe(keys.status(robot), on_status),  # type: ignore[attr-defined]
         bus.watch_alive(keys.alive(robot), on_alive, history=True),  # type: ignore[attr-defined]
