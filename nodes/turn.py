@@ -3,9 +3,10 @@ to FORWARD, and holds the heading while FORWARD drives (Brooks 1986, level 0).
 
 The robot is round, with sonars all round, so its tail is as good a front as its nose: a heading
 behind it is taken tail first and the distance handed over as a negative one (drive in reverse).
-So the robot never turns more than a quarter turn before it moves, and it hands over as soon as the
-error is small, steering the rest on the move: a robot standing still while it turns round is a robot
-that something can run into.
+So every heading is within a quarter turn of one end, and TURN hands over at once, steering the
+rest on the move: a robot standing still while it turns is a robot that something can run into
+(in generated worlds with carts and people, turning in place first was how it got hit). A robot
+that must not back up (``reverse = false``) turns first, then goes, as the paper's did.
 
 States: nil (idle) → turning → holding → nil when FORWARD reports it is done. A new heading close to
 the current one while holding only updates the target, so a stream of headings steers smoothly.
@@ -29,7 +30,7 @@ class Turn(Module):
         gain: float = 3.0  # turn rate per radian of error
         w_max: float = 1.5  # [rad/s]
         w_min: float = 0.25  # slower turns stall in the wheels' deadband
-        tolerance: float = 1.0  # hand over to FORWARD within this error, steering the rest on the move [rad]
+        tolerance: float = 1.58  # hand over within this error [rad]: over a quarter turn, so with reverse always
         hold: float = 1.4  # a new heading this close keeps FORWARD driving, steering on the move [rad]
         hold_gain: float = 2.0
         commit: float = 0.5  # once turning, keep the target this long before taking a new one [s]

@@ -69,7 +69,8 @@ def test_collide_halts_while_something_is_in_front_then_releases() -> None:
 
 
 def test_turn_rotates_then_hands_over_to_forward_then_idles() -> None:
-    s = Script(load_node("turn")())
+    """The paper's TURN (a robot that must not back up): turn first, then go."""
+    s = Script(load_node("turn")(reverse=False, tolerance=0.3))
     assert s.step(0, odometry=odo()) == {}
     out = s.step(0.05, heading=Heading(math.pi / 2, 1.0))
     assert out["busy"] == Busy(True) and out["turn"].w > 0  # type: ignore[attr-defined]
@@ -82,7 +83,7 @@ def test_turn_rotates_then_hands_over_to_forward_then_idles() -> None:
 
 
 def test_turn_keeps_driving_on_small_changes_and_turns_again_on_large() -> None:
-    s = Script(load_node("turn")())
+    s = Script(load_node("turn")(reverse=False, tolerance=0.3))
     s.step(0, odometry=odo())
     s.step(0.1, heading=Heading(0.0, 1.0))
     assert s.m.state == "holding"
@@ -90,6 +91,17 @@ def test_turn_keeps_driving_on_small_changes_and_turns_again_on_large() -> None:
     assert out == {"forward": Distance(1.0)} and s.m.state == "holding"  # steering follows odometry
     out = s.step(0.3, heading=Heading(2.0, 1.0))
     assert out["forward"] == Distance(0.0) and s.m.state == "turning"
+
+
+def test_turn_never_stands_still_to_turn_when_it_may_back_up() -> None:
+    """Tail first, every heading is within a quarter turn of one end: TURN hands over at once and
+    steers the rest on the move, even abeam, and a heading that flips ends reverses without a stop."""
+    s = Script(load_node("turn")())
+    s.step(0, odometry=odo())
+    out = s.step(0.05, heading=Heading(math.pi / 2, 1.0))  # abeam
+    assert out["forward"] == Distance(1.0) and s.m.state == "holding" and out["turn"].w > 0  # type: ignore[attr-defined]
+    out = s.step(0.1, heading=Heading(-2.5, 1.0))  # now behind, on the other side
+    assert out["forward"] == Distance(-1.0) and s.m.state == "holding"
 
 
 def test_forward_travels_the_distance_and_a_halt_stops_it() -> None:
@@ -186,7 +198,7 @@ def test_a_command_before_the_first_odometry_is_not_lost() -> None:
     s = Script(load_node("turn")())
     assert s.step(0, heading=Heading(1.0, 1.0)) == {}  # nothing to turn against yet
     out = s.step(0.05, odometry=odo())
-    assert s.m.state == "turning" and out["turn"].w > 0  # type: ignore[attr-defined]
+    assert s.m.state == "holding" and out["turn"].w > 0 and out["forward"] == Distance(1.0)  # type: ignore[attr-defined]
     f = Script(load_node("forward")())
     assert f.step(0, distance=Distance(1.0)) == {}
     assert f.step(0.05, odometry=odo())["busy"] == Busy(True)
