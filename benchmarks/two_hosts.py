@@ -18,6 +18,7 @@ from __future__ import annotations
 import argparse
 import contextlib
 import json
+import shutil
 import statistics
 import subprocess
 import sys
@@ -103,6 +104,14 @@ def fmt(v: float | None) -> str:
     return "-" if v is None else f"{v:.2f} s"
 
 
+def ms(late: list[float]) -> str:
+    """Median (p90) lateness in ms, or '-' without messages."""
+    if not late:
+        return "-"
+    s = sorted(late)
+    return f"{s[len(s) // 2] * 1e3:.1f} ms (p90 {s[int(len(s) * 0.9)] * 1e3:.1f})"
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--n", type=int, default=1000, help="round trips per relay")
@@ -156,7 +165,7 @@ def main() -> None:
                 print(
                     f"{link:<7} released {fmt(o.released_s)} after the cut (target <= {T + LEASE + 0.1:.1f} s); "
                     f"off board heard {fmt(o.rejoined_s)} and steering {fmt(o.level2_back_s)} after the heal "
-                    f"(target <= 2 s); level 2 late {fmt(statistics.median(late) if late else None)}; "
+                    f"(target <= 2 s); level 2's commands {ms(late)} late; "
                     f"collisions {o.collisions}; restarted {o.restarted or 'none'}"
                 )
                 if link == "slow":
@@ -175,6 +184,9 @@ def main() -> None:
                 print(f"plot: {png}")
         finally:
             net.close()
+            if d.recording.is_file():  # kept, to look into any odd cycle afterwards
+                RESULTS.mkdir(parents=True, exist_ok=True)
+                shutil.copy(d.recording, RESULTS / "two_hosts_timeline.jsonl")
     RESULTS.mkdir(parents=True, exist_ok=True)
     (RESULTS / "two_hosts.json").write_text(json.dumps(results, indent=2))
     print(f"results: {RESULTS / 'two_hosts.json'}")

@@ -54,7 +54,7 @@ def test_deploy_plan_prints_each_hosts_processes_the_crossings_and_the_mediators
 
 
 BAD = {
-    "unknown host key": ('[hosts.robot]\nrouters = true\n', "hosts.robot", "unknown key 'routers'"),
+    "unknown host key": ("[hosts.robot]\nrouters = true\n", "hosts.robot", "unknown key 'routers'"),
     "a module twice": (
         '[hosts.robot]\n[hosts.a]\nmodules = ["look"]\n[hosts.b]\nmodules = ["look"]\n',
         "hosts.b.modules[0]",

@@ -249,7 +249,8 @@ def test_level0_and_the_mediator_run_realtime_the_layers_above_do_not(router: Pr
     for name in ("runaway", "mediator@robot", "wander", "turn"):
         assert wait_for_status(bus, name, lambda s: True, timeout=15.0), name
     r = router.run("ps")
-    prio = {ln.split()[0]: ln.split()[5:7] for ln in r.stdout.splitlines()[1:] if ln.strip()}  # after HOST, MACHINE, PID
+    # the columns after MODULE, NODE, HOST, MACHINE, PID
+    prio = {ln.split()[0]: ln.split()[5:7] for ln in r.stdout.splitlines()[1:] if ln.strip()}
     fifo = os.SCHED_FIFO
     if _rt_permitted():
         assert prio["runaway"] == prio["mediator@robot"] == ["rt", "10"], r.stdout
