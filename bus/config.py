@@ -139,7 +139,8 @@ def router_config(listen: Sequence[str], config_file: str | None = None, connect
     try:
         cfg = zenoh.Config.from_file(config_file) if config_file else zenoh.Config()
         _insert(cfg, "mode", "router")
-        _insert(cfg, "listen/endpoints", list(listen))
+        if listen:
+            _insert(cfg, "listen/endpoints", list(listen))
         if connect:
             _insert(cfg, "connect/endpoints", list(connect))
             _insert(cfg, "connect/exit_on_failure", False)

@@ -78,3 +78,10 @@ def system(robot: str) -> str:
 
 def last_chunk(key: str) -> str:
     return key.rsplit("/", 1)[-1]
+
+
+def includes(expr: str, key: str) -> bool:
+    """Whether key expression ``expr`` includes ``key`` (as Zenoh's access control decides it)."""
+    import zenoh
+
+    return bool(zenoh.KeyExpr(expr).includes(zenoh.KeyExpr(key)))

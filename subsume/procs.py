@@ -194,9 +194,9 @@ def run_router(listen: list[str] | None, zenoh_config: str | None = None, connec
     from .bus.session import Bus
 
     setup_logging()
-    endpoints = listen or [busconfig.DEFAULT_ROUTER]
+    endpoints = listen or ([] if zenoh_config else [busconfig.DEFAULT_ROUTER])  # a file says where itself
     bus = Bus.open_router(endpoints, zenoh_config, connect or [])
-    log.info("router %s listening on %s", bus.zid, ", ".join(endpoints))
+    log.info("router %s listening on %s", bus.zid, ", ".join(endpoints) or f"the endpoints of {zenoh_config}")
     done = threading.Event()
     stop_event_on_signals(done)
     done.wait()

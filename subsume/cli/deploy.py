@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from pathlib import Path
 from typing import Annotated
 
 import typer
@@ -137,7 +138,6 @@ def try_two_hosts(
     layers, a workstation the top layer; the link is cut and healed. Prints what the robot's side sees
     and plots who controlled each wire."""
     import time
-    from pathlib import Path
 
     from .. import partition, timeline
     from ..netns import NetnsUnavailable, TwoHosts
@@ -179,3 +179,101 @@ def try_two_hosts(
         typer.echo(f"timeline: {png}")
     finally:
         net.close()
+
+
+RolesOpt = Annotated[
+    str, typer.Option("--roles", help="Comma-separated roles: the manifest's hosts, operator, observer.")
+]
+
+
+@app.command("acl")
+@errors
+def acl_cmd(
+    manifest: ManifestArg,
+    system: SystemOpt = None,
+    robot: Robot = "robot",
+    out: Annotated[str | None, typer.Option("--out", "-o", help="Write it here (JSON) instead of printing.")] = None,
+) -> None:
+    """The router's access rules compiled from the wiring and the manifest: deny by default; each host
+    may say what its processes say and hear what they hear; the operator controls; the observer hears."""
+    import json
+
+    from .. import acl
+
+    _, s = placed(manifest, system)
+    text = json.dumps(acl.access_control(acl.grants(s, robot)), indent=2) + "\n"
+    if out:
+        Path(out).write_text(text)
+        typer.echo(f"wrote {out}")
+    else:
+        typer.echo(text, nl=False)
+
+
+@app.command("certs")
+@errors
+def certs_cmd(
+    folder: Annotated[str, typer.Argument(help="Where the CA, keys, certificates and users.txt go.")],
+    roles: RolesOpt = "robot,offboard,operator,observer",
+    router_host: Annotated[
+        list[str] | None, typer.Option("--router-host", help="A name or address the router is reached at (repeatable).")
+    ] = None,
+) -> None:
+    """A CA, the router's certificate, one key and certificate per role (common name = role) and a
+    users file with generated passwords; every file readable by its owner only."""
+    from .. import certs
+
+    names = [r for r in roles.split(",") if r]
+    m = certs.make(Path(folder), names, router_host or ["localhost", "127.0.0.1"])
+    typer.echo(f"{folder}: ca.pem, router-key.pem/-cert.pem, {', '.join(f'{r}-key.pem/-cert.pem' for r in names)}")
+    typer.echo(f"users: {m['users']} ({len(names)} users, passwords generated)")
+
+
+@app.command("secure")
+@errors
+def secure_cmd(
+    manifest: ManifestArg,
+    certs_dir: Annotated[str, typer.Option("--certs", help="The folder `subsume deploy certs` made.")],
+    listen: Annotated[str, typer.Option("--listen", help="The router's TLS endpoint.")] = "tls/127.0.0.1:7447",
+    out: Annotated[str, typer.Option("--out", "-o", help="Where the configs go.")] = "secure",
+    system: SystemOpt = None,
+    robot: Robot = "robot",
+    example: Annotated[
+        bool, typer.Option("--example", help="Placeholder passwords; the certificate folder need not exist yet.")
+    ] = False,
+) -> None:
+    """The secure router's config (mTLS, users, the compiled access rules) and one client config per
+    role: every process of a secure deployment is a client of that router."""
+    from .. import acl, secure
+
+    _, s = placed(manifest, system)
+    gs = acl.grants(s, robot)
+    c = Path(certs_dir)
+    passwords = {r: "CHANGE-ME" for r in gs} if example else _passwords(c / "users.txt")
+    o = Path(out)
+    secure.write(
+        o / "router.json5",
+        secure.router_config(
+            [listen], c / "ca.pem", c / "router-key.pem", c / "router-cert.pem", c / "users.txt", acl.access_control(gs)
+        ),
+    )
+    connect = [listen.replace("0.0.0.0", "127.0.0.1")]
+    for role in gs:
+        if role not in passwords:
+            raise ConfigError(
+                f"no user {role!r} (make it with `subsume deploy certs --roles`)", file=str(c / "users.txt")
+            )
+        cfg = secure.client_config(
+            connect, c / "ca.pem", c / f"{role}-key.pem", c / f"{role}-cert.pem", role, passwords[role]
+        )
+        secure.write(o / f"{role}.json5", cfg)
+    typer.echo(f"{out}/router.json5 and a client config per role: {', '.join(gs)}")
+
+
+def _passwords(users: Path) -> dict[str, str]:
+    try:
+        lines = users.read_text().splitlines()
+    except OSError as err:
+        raise ConfigError(
+            f"cannot read: {err.strerror} (make it with `subsume deploy certs`)", file=str(users)
+        ) from None
+    return dict(line.split(":", 1) for line in lines if ":" in line)

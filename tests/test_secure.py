@@ -1,0 +1,171 @@
+"""A secure deployment, probed: a real router from the generated config (real TLS, certificates made
+here, users with generated passwords, the access rules compiled from the wiring), and for every role
+and every key class of the scheme a put and a subscription, whose outcome must be exactly the
+compiled rules — and never the leaks a hand-written deny list let through."""
+
+from __future__ import annotations
+
+import os
+import threading
+import time
+from collections.abc import Iterator
+from pathlib import Path
+from typing import Any
+
+import pytest
+from conftest import ROOT, TAG, Procs, free_port, wait_listening
+
+from subsume import acl, certs, secure, wiring
+from subsume.bus import keys
+from subsume.bus.config import BusSettings
+from subsume.bus.session import Bus
+from subsume.errors import BusError
+
+pytestmark = pytest.mark.timeout(180)
+MANIFEST = ROOT / "deploy" / "explore-two-hosts.toml"
+R = "robot"
+KEYS = {  # a key of every class of the scheme: each level's out, in, ctl, status, clock, sim, hw, system
+    "level 0 out": keys.out(R, "collide", "halt"),
+    "level 0 out (force)": keys.out(R, "feelforce", "force"),
+    "level 1 out": keys.out(R, "avoid", "heading"),
+    "level 2 out": keys.out(R, "pathplan", "attract"),
+    "adapter out": keys.out(R, "robot", "sonar"),
+    "mediated in, motors": keys.mediated(R, "turn", "heading"),
+    "mediated in, level 1": keys.mediated(R, "avoid", "attract"),
+    "ctl level 0": keys.control(R, "turn", "kill"),
+    "ctl level 2": keys.control(R, "pathplan", "kill"),
+    "ctl mediator": keys.control(R, "mediator@robot", "kill"),
+    "status adapter": keys.status(R, "robot"),
+    "status level 2": keys.status(R, "pathplan"),
+    "clock": keys.clock(R),
+    "sim": keys.sim(R, "pose"),
+    "hw estop": keys.estop(R),
+    "system": keys.system(R),
+}
+OUTSIDE = "elsewhere/anything"
+
+
+@pytest.fixture(scope="module")
+def deployment(tmp_path_factory: pytest.TempPathFactory) -> Iterator[dict[str, Any]]:
+    d = tmp_path_factory.mktemp("secure")
+    s = wiring.load("explore", deployment=str(MANIFEST))
+    gs = acl.grants(s, R)
+    m = certs.make(d, list(gs), ["127.0.0.1", "localhost"])
+    port = free_port()
+    ep = f"tls/127.0.0.1:{port}"
+    rc = secure.write(
+        d / "router.json5",
+        secure.router_config([ep], m["ca"], m["router"].key, m["router"].cert, m["users"], acl.access_control(gs)),
+    )
+    procs = Procs(port)
+    procs.env[TAG] = os.environ[TAG] + "-secure-router"  # it serves the whole module; closed below
+    procs.start("router", "--zenoh-config", str(rc))
+    wait_listening(port)
+    try:
+        yield {"dir": d, "grants": gs, "certs": m, "endpoint": ep, "procs": procs}
+    finally:
+        procs.close()
+
+
+def client(dep: dict[str, Any], role: str, *, password: str | None = None, material: Any = "own") -> Bus:
+    m = dep["certs"]
+    mat = m["roles"][role] if material == "own" else material
+    cfg = secure.client_config(
+        [dep["endpoint"]],
+        m["ca"],
+        mat.key if mat else None,
+        mat.cert if mat else None,
+        role,
+        m["passwords"][role] if password is None else password,
+    )
+    path = secure.write(dep["dir"] / f"client-{role}-{time.monotonic_ns()}.json5", cfg)
+    return Bus.open(BusSettings(config_file=str(path)))
+
+
+def test_every_role_may_put_and_hear_exactly_what_the_wiring_gives_it(deployment: dict[str, Any]) -> None:
+    gs: dict[str, acl.Grant] = deployment["grants"]
+    roles = sorted(gs)
+    buses = {r: client(deployment, r) for r in roles}
+    try:
+        heard: dict[tuple[str, str], set[str]] = {}  # (listener, key) -> the roles whose put it heard
+        lock = threading.Lock()
+        for r, b in buses.items():
+            for k in [*KEYS.values(), OUTSIDE]:
+
+                def on(key: str, payload: bytes, r: str = r, k: str = k) -> None:
+                    with lock:
+                        heard.setdefault((r, k), set()).add(payload.decode())
+
+                b.subscribe(k, on)
+        time.sleep(1.0)  # subscriptions spread to the router (a denied one never does: nothing to await)
+        for r, b in buses.items():
+            for k in [*KEYS.values(), OUTSIDE]:
+                b.put(k, r.encode(), block=True)
+        time.sleep(1.0)  # the deliveries that are allowed arrive within this; the others never do
+        wrong = []
+        for listener in roles:
+            for k in [*KEYS.values(), OUTSIDE]:
+                for speaker in (x for x in roles if x != listener):  # a session hears itself locally
+                    allowed = acl.allowed(gs[speaker], "put", k) and acl.allowed(gs[listener], "hear", k)
+                    got = speaker in heard.get((listener, k), set())
+                    if allowed != got:
+                        wrong.append(f"{speaker} -> {listener} on {k}: {'heard' if got else 'not heard'}")
+        assert not wrong, "\n".join(wrong)
+    finally:
+        for b in buses.values():
+            b.close()
+    # what the hand-written deny list let through: the compiled rules refuse it
+    off = gs["offboard"]
+    for k in (
+        KEYS["mediated in, motors"], keys.mediated(R, "forward", "distance"), KEYS["level 0 out"],
+        keys.out(R, "runaway", "heading"), KEYS["level 0 out (force)"], KEYS["system"],
+        KEYS["ctl mediator"], keys.control(R, "avoid", "kill"), KEYS["status adapter"], KEYS["hw estop"],
+    ):  # fmt: skip
+        assert not acl.allowed(off, "put", k), k
+    assert acl.allowed(off, "put", KEYS["level 2 out"]) and acl.allowed(off, "hear", keys.out(R, "robot", "sonar"))
+    assert all(not acl.allowed(gs["observer"], "put", k) for k in KEYS.values())
+    assert acl.allowed(gs["operator"], "put", KEYS["hw estop"]) and acl.allowed(gs["operator"], "put", KEYS["system"])
+    assert not acl.allowed(gs["robot"], "put", KEYS["level 2 out"])
+
+
+def test_liveliness_tokens_follow_the_rules_too(deployment: dict[str, Any]) -> None:
+    gs: dict[str, acl.Grant] = deployment["grants"]
+    watcher = client(deployment, "observer")
+    seen: set[str] = set()
+    watcher.watch_alive(keys.alive(R), lambda k, up: seen.add(k) if up else None)
+    buses = {r: client(deployment, r) for r in ("robot", "offboard")}
+    try:
+        for b in buses.values():
+            for p in ("feelforce", "pathplan"):
+                b.token(keys.alive(R, p))
+        time.sleep(1.0)  # tokens that are allowed reach the watcher within this
+        for who in buses:
+            for p in ("feelforce", "pathplan"):
+                assert acl.allowed(gs[who], "token", keys.alive(R, p)) == (
+                    p == ("feelforce" if who == "robot" else "pathplan")
+                )
+        assert seen == {keys.alive(R, "feelforce"), keys.alive(R, "pathplan")}
+    finally:
+        for b in [*buses.values(), watcher]:
+            b.close()
+
+
+@pytest.mark.parametrize("how", ["wrong password", "no certificate", "another CA", "expired"])
+def test_a_client_without_the_right_credentials_is_refused(deployment: dict[str, Any], how: str) -> None:
+    d: Path = deployment["dir"]
+    if how == "wrong password":
+        kw: dict[str, Any] = {"password": "guess"}
+    elif how == "no certificate":
+        kw = {"material": None}
+    elif how == "another CA":
+        kw = {"material": certs.Authority(d / "other").issue("robot")}
+    else:  # the right CA and name, out of date
+        kw = {"material": deployment["certs"]["authority"].issue("robot", expired=True, stem="robot-expired")}
+    with pytest.raises(BusError):
+        client(deployment, "robot", **kw).close()
+
+
+def test_the_generated_files_are_owner_only(deployment: dict[str, Any]) -> None:
+    d: Path = deployment["dir"]
+    for f in ["users.txt", "ca.pem", "router-key.pem", "robot-key.pem", "router.json5"]:
+        assert (d / f).stat().st_mode & 0o077 == 0, f
