@@ -90,12 +90,13 @@ def allowed(g: Grant, action: str, key: str) -> bool:
     return any(keys.includes(e, key) for e in exprs)
 
 
-def access_control(gs: dict[str, Grant]) -> dict[str, Any]:
+def access_control(gs: dict[str, Grant], robot: str = "robot") -> dict[str, Any]:
     """The router's ``access_control`` section: deny by default, one allow rule set per role. A role
     is its user name *and* its certificate's common name (both must match)."""
     rules: list[dict[str, Any]] = []
     policies: list[dict[str, Any]] = []
     subjects: list[dict[str, Any]] = []
+    everything = f"{keys.root(robot)}/**"
     for role, g in gs.items():
         mine: list[str] = []
 
@@ -117,8 +118,9 @@ def access_control(gs: dict[str, Grant]) -> dict[str, Any]:
             "watch-declare", ["ingress"], ["declare_liveliness_subscriber", "liveliness_query"], g.watch
         )  # fmt: skip
         rule("watch", ["egress"], ["liveliness_token", "reply"], g.watch)
-        # who listens where (matching status: a tool waits for a listener before a put)
-        rule("matching", ["egress"], ["declare_subscriber"], g.put)
+        # who listens where: a publisher sends only once it knows of a matching subscriber, and a
+        # subscriber's key may be wider than anything one role may put (status/*): metadata, not data
+        rule("matching", ["egress"], ["declare_subscriber"], {everything} if g.put else set())
         subjects.append({"id": role, "usernames": [role], "cert_common_names": [role]})
         policies.append({"id": role, "rules": mine, "subjects": [role]})
     return {

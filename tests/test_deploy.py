@@ -12,7 +12,7 @@ from subsume.bus import config
 DEPLOY = Path(__file__).resolve().parent.parent / "deploy"
 
 
-@pytest.mark.parametrize("path", sorted(DEPLOY.glob("*.json5")), ids=lambda p: p.name)
+@pytest.mark.parametrize("path", sorted(DEPLOY.rglob("*.json5")), ids=lambda p: str(p.relative_to(DEPLOY)))
 def test_deploy_configs_parse(path: Path) -> None:
     zenoh.Config.from_file(str(path))
     cfg = config.build(config.resolve(config_file=str(path), env={}))

@@ -169,3 +169,92 @@ def test_the_generated_files_are_owner_only(deployment: dict[str, Any]) -> None:
     d: Path = deployment["dir"]
     for f in ["users.txt", "ca.pem", "router-key.pem", "robot-key.pem", "router.json5"]:
         assert (d / f).stat().st_mode & 0o077 == 0, f
+
+
+def test_the_shipped_secure_example_is_what_the_commands_make_of_the_wiring(tmp_path: Path) -> None:
+    """deploy/secure/ is generated, not written by hand: a change of the wiring must regenerate it."""
+    import subprocess
+    import sys
+
+    shipped = ROOT / "deploy" / "secure"
+    args = ["deploy", "secure", "deploy/explore-two-hosts.toml", "--certs", "/etc/subsume/tls"]
+    args += ["--listen", "tls/0.0.0.0:7447", "--connect", "tls/10.77.0.1:7447", "--example", "-o"]
+    r = subprocess.run(
+        [sys.executable, "-m", "subsume", *args, str(tmp_path)], capture_output=True, text=True, timeout=60, cwd=ROOT
+    )
+    assert r.returncode == 0, r.stderr
+    made = sorted(p.name for p in tmp_path.glob("*.json5"))
+    assert made == sorted(p.name for p in shipped.glob("*.json5"))
+    for name in made:
+        again = f"subsume {' '.join(args)} deploy/secure"
+        assert (tmp_path / name).read_text() == (shipped / name).read_text(), f"{name} is out of date: {again}"
+
+
+def test_the_robot_drives_on_while_the_off_board_user_floods_every_key_it_may_not_use(
+    deployment: dict[str, Any], tmp_path: Path
+) -> None:
+    """explore over the secure router, both hosts' shares started as a team would (every process a
+    client with its host's certificate and password); the off-board user floods every denied key
+    with garbage and with well-formed forgeries: none reaches the robot, which keeps driving."""
+    from subsume.bus.messages import Halt, Header, Heading, Signal, Status, decode, encode
+
+    m = deployment["certs"]
+    cfg = {}
+    for role in ("robot", "offboard", "observer"):
+        mat = m["roles"][role]
+        c = secure.client_config([deployment["endpoint"]], m["ca"], mat.key, mat.cert, role, m["passwords"][role])
+        cfg[role] = secure.write(tmp_path / f"{role}.json5", c)
+    manifest = tmp_path / "secure.toml"
+    manifest.write_text(
+        f'system = "explore"\n[hosts.robot]\nzenoh_config = "{cfg["robot"]}"\n'
+        f'[hosts.offboard]\nzenoh_config = "{cfg["offboard"]}"\nlayers = ["explore"]\n'
+    )
+    procs = Procs(free_port())
+    procs.env.pop("SUBSUME_ZENOH_CONNECT")
+    watcher = client(deployment, "observer")
+    counters: dict[str, dict[str, float]] = {}
+
+    def on_status(_k: str, payload: bytes) -> None:
+        _, st = decode(payload)
+        if isinstance(st, Status):
+            counters[st.module] = dict(st.counters)
+
+    truth: list[float] = []  # the simulator's ground-truth collision count
+
+    def on_truth(_k: str, payload: bytes) -> None:
+        _, pose = decode(payload)
+        truth.append(pose.s)  # type: ignore[attr-defined]
+
+    watcher.subscribe(keys.status(R), on_status)
+    watcher.subscribe(keys.sim(R, "pose"), on_truth)
+    flood = None
+    try:
+        for host in ("robot", "offboard"):
+            procs.start("up", "explore", "--deployment", str(manifest), "--host", host, "--speed", "2")
+        deadline = time.monotonic() + 90
+        while not {"robot", "feelforce", "pathplan", "mediator@robot"} <= set(counters):
+            assert time.monotonic() < deadline, f"not up over the secure router: heard {sorted(counters)}"
+            time.sleep(0.2)  # heartbeats come every 0.2 s: wait for both hosts' first
+        before = dict(counters["robot"]), dict(counters["mediator@robot"])
+        flood = client(deployment, "offboard")
+        denied = [k for k in KEYS.values() if not acl.allowed(deployment["grants"]["offboard"], "put", k)]
+        forged = {
+            KEYS["mediated in, motors"]: encode(Heading(3.0, 2.0), Header("avoid", 10**6, 0.0, 1)),
+            KEYS["level 0 out"]: encode(Halt(False), Header("collide", 10**6, 0.0, 1)),
+            KEYS["ctl mediator"]: encode(Signal(0.0), Header("cli", 10**6, 0.0, 1)),
+        }
+        end = time.monotonic() + 10.0
+        while time.monotonic() < end:
+            for k in denied:
+                flood.put(k, forged.get(k, b"\xc1garbage"))
+            time.sleep(0.01)  # ~100 floods a second on each denied key
+        time.sleep(1.0)  # heartbeats after the flood
+        robot, med = counters["robot"], counters["mediator@robot"]
+        assert robot["drops"] == before[0]["drops"] and med["drops"] == before[1]["drops"], "a denied put got through"
+        assert med["passed"] > before[1]["passed"], "the robot's mediator stopped passing its layers' commands"
+        assert truth and max(truth) == 0, "the robot collided"
+    finally:
+        if flood is not None:
+            flood.close()
+        watcher.close()
+        procs.close()

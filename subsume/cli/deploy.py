@@ -234,6 +234,9 @@ def secure_cmd(
     manifest: ManifestArg,
     certs_dir: Annotated[str, typer.Option("--certs", help="The folder `subsume deploy certs` made.")],
     listen: Annotated[str, typer.Option("--listen", help="The router's TLS endpoint.")] = "tls/127.0.0.1:7447",
+    connect: Annotated[
+        str | None, typer.Option("--connect", help="Where the clients reach it (default: --listen).")
+    ] = None,
     out: Annotated[str, typer.Option("--out", "-o", help="Where the configs go.")] = "secure",
     system: SystemOpt = None,
     robot: Robot = "robot",
@@ -256,14 +259,14 @@ def secure_cmd(
             [listen], c / "ca.pem", c / "router-key.pem", c / "router-cert.pem", c / "users.txt", acl.access_control(gs)
         ),
     )
-    connect = [listen.replace("0.0.0.0", "127.0.0.1")]
+    reach = [connect or listen.replace("0.0.0.0", "127.0.0.1")]
     for role in gs:
         if role not in passwords:
             raise ConfigError(
                 f"no user {role!r} (make it with `subsume deploy certs --roles`)", file=str(c / "users.txt")
             )
         cfg = secure.client_config(
-            connect, c / "ca.pem", c / f"{role}-key.pem", c / f"{role}-cert.pem", role, passwords[role]
+            reach, c / "ca.pem", c / f"{role}-key.pem", c / f"{role}-cert.pem", role, passwords[role]
         )
         secure.write(o / f"{role}.json5", cfg)
     typer.echo(f"{out}/router.json5 and a client config per role: {', '.join(gs)}")
