@@ -258,3 +258,9 @@ def test_the_robot_drives_on_while_the_off_board_user_floods_every_key_it_may_no
             flood.close()
         watcher.close()
         procs.close()
+
+
+def test_the_secure_manifest_places_the_layers_as_the_one_its_rules_are_compiled_from() -> None:
+    a = wiring.load("explore", deployment=str(MANIFEST))
+    b = wiring.load("explore", deployment=str(ROOT / "deploy" / "explore-secure.toml"))
+    assert acl.access_control(acl.grants(a)) == acl.access_control(acl.grants(b))

@@ -39,8 +39,10 @@ def render_plan(dep: Deployment, s: System, system_arg: str) -> str:
             how = f"its router listens on {', '.join(h.listen)}"
             how += f" and links to {', '.join(h.connect)}" if h.connect else ""
             how += "; its processes are peers on it"
+        elif h.zenoh_config:
+            how = f"its processes join as {h.zenoh_config} says" + (f" ({h.mode})" if h.mode else "")
         else:
-            how = f"{h.mode or 'peer'} of {', '.join(h.connect) or 'the bus of ' + str(h.zenoh_config)}"
+            how = f"its processes are {h.mode or 'peer'}s of {', '.join(h.connect) or 'the default bus'}"
         lines += ["", f"host {h.name}: {how}"]
         starts = (["router"] if h.router else []) + ([f"mediator@{h.name}"] if mods or h.name == dep.robot else [])
         starts += mods + (["robot (the hardware adapter)"] if h.name == dep.robot else [])
