@@ -44,7 +44,9 @@ layers = [{layers}]
 class Deployed:
     """``system`` over the two hosts of ``net``, its top layer off board, recorded from the robot."""
 
-    def __init__(self, net: TwoHosts, workdir: Path, system: str = "explore", world: str = "suite") -> None:
+    def __init__(
+        self, net: TwoHosts, workdir: Path, system: str = "explore", world: str = "suite", secure: bool = False
+    ) -> None:
         self.net, self.dir, self.system, self.world = net, workdir, system, world
         self.dir.mkdir(parents=True, exist_ok=True)
         s = wiring.load(system)
@@ -62,6 +64,38 @@ class Deployed:
         self.recording = self.dir / "timeline.jsonl"
         self.up: dict[str, Any] = {}
         self.marks: dict[str, float] = {}
+        self.watch_env: dict[str, str] = {}
+        self.router_config: Path | None = None
+        if secure:
+            self._secure(placed)
+
+    def _secure(self, placed: wiring.System) -> None:
+        """One secure router on the robot (mTLS, users, the compiled access rules); every process of
+        both hosts its client, with its host's certificate; the recorder as the observer."""
+        from . import acl, certs
+        from . import secure as sec
+
+        gs = acl.grants(placed)
+        m = certs.make(self.dir / "certs", list(gs), [ROBOT_IP, "127.0.0.1"])
+        ep = [f"tls/{ROBOT_IP}:7447"]
+        self.router_config = sec.write(
+            self.dir / "router.json5",
+            sec.router_config(ep, m["ca"], m["router"].key, m["router"].cert, m["users"], acl.access_control(gs)),
+        )
+        conf = {}
+        for role in ("robot", "offboard", "observer"):
+            mat = m["roles"][role]
+            conf[role] = sec.write(
+                self.dir / f"{role}.json5",
+                sec.client_config(ep, m["ca"], mat.key, mat.cert, role, m["passwords"][role]),
+            )
+        path = self.dir / f"{self.system}-secure.toml"
+        path.write_text(
+            f'system = "{self.system}"\n[hosts.robot]\nzenoh_config = "{conf["robot"]}"\n'
+            f'[hosts.offboard]\nzenoh_config = "{conf["offboard"]}"\nlayers = ["{self.top}"]\n'
+        )
+        self.manifests = {"direct": str(path)}
+        self.watch_env = {"SUBSUME_ZENOH_CONFIG": str(conf["observer"])}
 
     def _up(self, host: str, link: str = "direct") -> None:
         h = self.net.robot if host == "robot" else self.net.offboard
@@ -74,11 +108,18 @@ class Deployed:
     def start(self, timeout: float = 60.0) -> None:
         """The robot's share and its recorder, then the workstation's; returns once the robot hears
         every process of both."""
+        if self.router_config is not None:
+            self.net.start(
+                self.net.robot,
+                [sys.executable, "-m", "subsume", "router", "--zenoh-config", str(self.router_config)],
+                log=self.dir / "router.log",
+            )
         self._up("robot")
         self.net.start(
             self.net.robot,
             [sys.executable, "-m", "subsume", "deploy", "watch", "--out", str(self.recording)],
             log=self.dir / "watch.log",
+            env=self.watch_env,
         )
         self.wait_heard(self.robot_procs, time.monotonic(), timeout)
         self._up("offboard")

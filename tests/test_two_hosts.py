@@ -133,3 +133,30 @@ def test_the_tools_work_across_hosts(hosts: partition.Deployed) -> None:
     d.wait_for(t, 15, k="alive", up=False, proc="giveup")
     assert Path(d.dir / "logs-offboard").is_dir()
     assert timeline.first(d.rows(), t, k="alive", up=False, proc=frozenset(d.robot_procs)) is None
+
+
+def test_the_same_over_one_secure_router_cut_and_healed(tmp_path: Path) -> None:
+    """The secure deployment over the two hosts: one mTLS router with the compiled access rules on
+    the robot, every process of both hosts its client with its host's certificate. A cut leaves the
+    robot on its own layers; after the heal the workstation's clients reconnect, the same processes.
+    (Measured here: this one router stalls for some 8 s after the cut, and with it every wire of the
+    robot, which are all its clients: the release comes ~11 s after the cut, not T. The printed
+    figure says it; the README says what to do about it.)"""
+    net = netns.TwoHosts("sec")
+    net.env[TAG] = os.environ[TAG] + "-two-hosts"
+    try:
+        d = partition.Deployed(net, tmp_path, secure=True)
+        d.start()
+        d.wait_holder(0.0, "avoid.attract", {"pathplan"}, 120)
+        cut = d.mark("cut")
+        net.cut()
+        released = d.wait_holder(cut, "avoid.attract", {"wander"}, d.T + 40)
+        heal = d.mark("heal")
+        net.heal()
+        d.wait_heard(d.off_procs, heal, 60)
+        d.wait_holder(heal, "avoid.attract", {"pathplan"}, 90)
+        o = partition.outage(d, d.rows(), cut, heal, d.mark("end"))
+        assert o.collisions == 0 and o.restarted == [] and released["t"] < heal
+        print(f"secure, one router: released {released['t'] - cut:.2f} s after the cut; {o}")
+    finally:
+        net.close()
