@@ -577,3 +577,55 @@ def decode_checked(data: Any) -> tuple[Header, Message]:
     except MessageError as err:
         raise MessageError(f"{kind}: {err}") from None
     return header, cls(*values)
+
+
+def _json_type(t: Any, lo: float, hi: float) -> dict[str, Any]:
+    origin, args = typing.get_origin(t), typing.get_args(t)
+    if t is bool:
+        return {"type": "boolean"}
+    if t in (int, float):
+        out: dict[str, Any] = {"type": "integer" if t is int else "number"}
+        if math.isfinite(lo):
+            out["minimum"] = lo
+        if math.isfinite(hi):
+            out["maximum"] = hi
+        return out
+    if t is str:
+        return {"type": "string"}
+    if origin is tuple:
+        if len(args) == 2 and args[1] is Ellipsis:
+            return {"type": "array", "items": _json_type(args[0], lo, hi)}
+        return {"type": "array", "prefixItems": [_json_type(a, lo, hi) for a in args]}
+    if origin is dict:
+        return {"type": "object", "additionalProperties": _json_type(args[1], lo, hi)}
+    if origin in (typing.Union, types.UnionType):
+        return {"anyOf": [_json_type(a, lo, hi) for a in args]}
+    return {}
+
+
+def json_schema(kind: str) -> dict[str, Any]:
+    """The JSON schema of one kind's wire form: the msgpack array ``[kind, src, seq, stamp, boot,
+    field, ...]`` (for recordings: every field with its name, type and range)."""
+    cls = KINDS[kind]
+    head = [
+        {"const": kind, "title": "kind"},
+        {"type": "string", "title": "src"},
+        {"type": "integer", "title": "seq"},
+        {"type": "number", "title": "stamp (bus clock, s)"},
+        {"type": "integer", "title": "boot"},
+    ]
+    fields = [{"title": s.name, **_json_type(s.type, s.lo, s.hi)} for s in cls._specs]
+    return {"title": cls.__name__, "type": "array", "prefixItems": head + fields, "items": False}
+
+
+def peek_kind(payload: bytes) -> tuple[str | None, float | None]:
+    """A payload's kind and bus-clock stamp without validating the rest; (None, None) if it is not
+    the wire form at all (a recorder keeps it anyway, and counts it)."""
+    try:
+        data = _unpackb(payload)
+    except Exception:  # msgpack raises several kinds on garbage: all mean "not ours"
+        return None, None
+    if not isinstance(data, list) or len(data) < 5 or not isinstance(data[0], str):
+        return None, None
+    stamp = data[3]
+    return data[0], float(stamp) if isinstance(stamp, (int, float)) and not isinstance(stamp, bool) else None

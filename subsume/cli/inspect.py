@@ -444,3 +444,70 @@ def reset(
         typer.echo(f"reset {module}")
     finally:
         bus.close()
+
+
+@errors
+def record(
+    out: Annotated[str, typer.Option("--out", "-o", help="The MCAP file to write.")] = "run.mcap",
+    keys_: Annotated[
+        list[str] | None,
+        typer.Option("--keys", help="Key expressions to record (repeatable; default: all of the robot)."),
+    ] = None,
+    duration: Annotated[float, typer.Option("--duration", "-d", help="Stop after this many seconds (0: Ctrl-C).")] = 0,
+    system: Annotated[str | None, typer.Option("--system", "-s", help="Keep this system's wiring in the file.")] = None,
+    robot: Robot = "robot",
+    zenoh_config: ZenohConfig = None,
+    mode: Mode = None,
+    connect: Connect = None,
+    listen: Listen = None,
+) -> None:
+    """Record every key of a robot into an MCAP file: the exact payloads, a schema per message kind,
+    arrival and bus-clock times. A kill -9 leaves the file readable up to its last chunk."""
+    import json
+    import platform
+
+    from .. import __version__
+    from .. import record as rec
+    from ..signals import stop_event_on_signals
+
+    meta = {"robot": robot, "subsume": __version__, "python": platform.python_version()}
+    if system:
+        from .. import wiring
+
+        s = wiring.load(system, robot)
+        meta["system"] = s.name
+        meta["wiring"] = json.dumps({f: open(f).read() for f in s.files})  # noqa: SIM115 - small text files
+    bus = _client(zenoh_config, mode, connect, listen)
+    stop = threading.Event()
+    restore = stop_event_on_signals(stop)
+    try:
+        with open(out, "wb") as f:
+            r = rec.McapRecorder(bus, f, keys_ or rec.default_patterns(robot), meta)
+            typer.echo(
+                f"recording {', '.join(keys_ or rec.default_patterns(robot))} into {out} (Ctrl-C stops)", err=True
+            )
+            stop.wait(duration or None)
+            r.close()
+            typer.echo(
+                f"{out}: {r.counts['messages']} messages on {len(r.channels)} keys "
+                f"({r.counts['undecodable']} undecodable, kept)",
+                err=True,
+            )
+    finally:
+        restore.restore()
+        bus.close()
+
+
+@errors
+def info(recording: Annotated[str, typer.Argument(help="An MCAP recording.")]) -> None:
+    """Summarise a recording: duration, channels with their schema and message counts, and whether it
+    is whole or was cut short (read up to its last complete chunk)."""
+    from .. import record as rec
+
+    _, s = rec.read(recording)
+    typer.echo(
+        f"{recording}: {s['messages']} messages, {s['duration_s']:.1f} s, {len(s['channels'])} channels"
+        + ("" if s["complete"] else " (cut short: read up to its last complete chunk)")
+    )
+    for topic, c in sorted(s["channels"].items()):
+        typer.echo(f"  {topic:<44} {c['schema'] or '-':<10} {c['messages']:>7}")

@@ -1,0 +1,129 @@
+"""Recording a robot's bus into MCAP, the file format robot people already read (rosbag2, Foxglove).
+
+One channel per key; each message's data is the exact msgpack payload that was on the bus (so a
+replay is byte-exact), with a JSON schema per message kind generated from ``bus/messages.py``; log
+time = arrival, publish time = the message's bus-clock stamp. Chunks are zstd-compressed and small
+(``chunk`` bytes): a recorder killed with ``kill -9`` leaves a file readable up to its last finished
+chunk, so at most one chunk (and whatever arrived since) is lost. A payload that does not decode is
+kept all the same, on its key's channel (or one without a schema), and counted.
+"""
+
+from __future__ import annotations
+
+import json
+import threading
+import time
+from collections import Counter
+from pathlib import Path
+from typing import IO, Any
+
+from .bus import keys
+from .bus.messages import KINDS, json_schema, peek_kind
+
+ENCODING = "msgpack"
+CHUNK = 64 * 1024  # bytes of messages per chunk: what a kill -9 may lose at most (plus the open chunk)
+
+
+class McapRecorder:
+    """Subscribes to ``patterns`` on ``bus`` and writes every sample to ``out``."""
+
+    def __init__(
+        self, bus: Any, out: IO[bytes], patterns: list[str], metadata: dict[str, str], chunk: int = CHUNK
+    ) -> None:
+        from mcap.writer import CompressionType, Writer
+
+        self.w = Writer(out, chunk_size=chunk, compression=CompressionType.ZSTD)
+        self.w.start(profile="", library="subsume")
+        self.w.add_metadata("subsume", metadata)
+        self.lock = threading.Lock()
+        self.schemas: dict[str, int] = {}
+        self.channels: dict[str, int] = {}
+        self.seq: Counter[str] = Counter()
+        self.counts: Counter[str] = Counter()
+        self.closed = False
+        for p in patterns:
+            bus.subscribe(p, self._on)
+
+    def _schema(self, kind: str | None) -> int:
+        name = kind if kind in KINDS else ""
+        if name not in self.schemas:
+            if name:
+                self.schemas[name] = self.w.register_schema(
+                    KINDS[name].__name__, "jsonschema", json.dumps(json_schema(name)).encode()
+                )
+            else:
+                self.schemas[name] = 0  # no schema: a key whose first payload did not decode
+        return self.schemas[name]
+
+    def _on(self, key: str, payload: bytes) -> None:
+        now = time.time_ns()
+        kind, stamp = peek_kind(payload)
+        with self.lock:
+            if self.closed:
+                return
+            ch = self.channels.get(key)
+            if ch is None:
+                ch = self.channels[key] = self.w.register_channel(
+                    key, ENCODING, self._schema(kind), {"kind": kind or ""}
+                )
+            self.seq[key] += 1
+            publish = int(stamp * 1e9) if stamp is not None and stamp >= 0 else now
+            self.w.add_message(ch, log_time=now, data=payload, publish_time=publish, sequence=self.seq[key])
+            self.counts["messages"] += 1
+            if kind is None:
+                self.counts["undecodable"] += 1
+
+    def close(self) -> None:
+        with self.lock:
+            if not self.closed:
+                self.closed = True
+                self.w.finish()
+
+
+def default_patterns(robot: str) -> list[str]:
+    return [f"{keys.root(robot)}/**"]
+
+
+def read(path: str | Path) -> tuple[list[dict[str, Any]], dict[str, Any]]:
+    """Every message of a recording, in file order, as far as the file is whole (a recording cut by
+    a kill is read up to its last complete chunk): (messages, summary)."""
+    from mcap.exceptions import McapError
+    from mcap.records import Channel, Chunk, Message, Metadata, Schema
+    from mcap.stream_reader import StreamReader, breakup_chunk
+
+    channels: dict[int, Channel] = {}
+    schemas: dict[int, Schema] = {}
+    out: list[dict[str, Any]] = []
+    meta: dict[str, str] = {}
+    whole = True
+    with open(path, "rb") as f:
+        try:
+            for rec in StreamReader(f, emit_chunks=True).records:
+                recs = breakup_chunk(rec) if isinstance(rec, Chunk) else [rec]
+                for r in recs:
+                    if isinstance(r, Schema):
+                        schemas[r.id] = r
+                    elif isinstance(r, Channel):
+                        channels[r.id] = r
+                    elif isinstance(r, Metadata) and r.name == "subsume":
+                        meta = dict(r.metadata)
+                    elif isinstance(r, Message):
+                        ch = channels[r.channel_id]
+                        out.append({"key": ch.topic, "log": r.log_time, "publish": r.publish_time, "data": r.data})
+        except (McapError, EOFError, ValueError, KeyError, OSError):
+            whole = False  # cut short (a killed recorder): everything before the cut is above
+    per_key = Counter(m["key"] for m in out)
+    summary = {
+        "messages": len(out),
+        "channels": {
+            ch.topic: {
+                "schema": schemas[ch.schema_id].name if ch.schema_id in schemas else "",
+                "messages": per_key[ch.topic],
+            }
+            for ch in channels.values()
+        },
+        "duration_s": (out[-1]["log"] - out[0]["log"]) / 1e9 if out else 0.0,
+        "metadata": meta,
+        "complete": whole,
+    }
+    return out, summary

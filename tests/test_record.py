@@ -1,0 +1,88 @@
+"""Recording the bus into MCAP: a real simulated robot on a real bus, the recorder its own process,
+the file read back with the mcap package's own reader — and after a kill -9."""
+
+from __future__ import annotations
+
+import json
+import signal
+import time
+from pathlib import Path
+
+import pytest
+from conftest import Procs
+
+from subsume import record
+from subsume.bus import keys
+from subsume.bus.messages import Sonar, decode
+
+pytestmark = pytest.mark.timeout(120)
+
+
+def start_robot(router: Procs) -> None:
+    for m in ("feelforce", "runaway", "collide", "turn", "forward"):
+        router.start("node", m, "--system", "level0")
+    router.start("mediator", "--system", "level0")
+    router.start("adapter", "--system", "level0", "--world", "suite", "--speed", "4")
+
+
+def test_a_recording_keeps_every_key_with_its_schema_and_the_exact_payloads(router: Procs, tmp_path: Path) -> None:
+    from mcap.reader import make_reader
+
+    start_robot(router)
+    out = tmp_path / "run.mcap"
+    rec = router.start("record", "-o", str(out), "--system", "level0", capture=True)
+    router.run("echo", keys.out("robot", "robot", "sonar"), "-n", "1")  # the robot is up and sending
+    router.run("echo", keys.out("robot", "feelforce", "force"), "-n", "1")  # so is level 0
+    from subsume.bus.config import BusSettings
+    from subsume.bus.session import Bus
+
+    b = Bus.open(BusSettings(mode="client", connect=[router.endpoint]))
+    try:
+        b.put(keys.out("robot", "feelforce", "force"), b"\xc1not msgpack", block=True)
+    finally:
+        b.close()
+    time.sleep(2.0)  # a couple of seconds of the robot driving, recorded
+    assert router.stop(rec, signal.SIGINT, timeout=30) == 0, rec.stderr.read().decode()  # type: ignore[union-attr]
+    assert b"1 undecodable, kept" in rec.stderr.read()  # type: ignore[union-attr]
+    with open(out, "rb") as f:
+        r = make_reader(f)
+        summary = r.get_summary()
+        assert summary is not None
+        topics = {c.topic: c for c in summary.channels.values()}
+        sonar = topics[keys.out("robot", "robot", "sonar")]
+        schema = summary.schemas[sonar.schema_id]
+        assert schema.name == "Sonar" and schema.encoding == "jsonschema" and sonar.message_encoding == "msgpack"
+        assert "ranges" in json.loads(schema.data)["prefixItems"][5]["title"]
+        for key in (keys.clock("robot"), keys.out("robot", "feelforce", "force"), keys.status("robot", "turn")):
+            assert key in topics, sorted(topics)
+        meta = {m.name: m.metadata for m in r.iter_metadata()}
+        assert meta["subsume"]["system"] == "level0" and "level0.toml" in meta["subsume"]["wiring"]
+        n = 0
+        for _schema, _channel, message in r.iter_messages(topics=[sonar.topic]):
+            h, msg = decode(message.data)  # the exact payload: it decodes as it did on the bus
+            assert isinstance(msg, Sonar) and message.publish_time == int(h.stamp * 1e9)
+            n += 1
+        assert n > 20
+    _, s = record.read(out)
+    assert s["complete"] and s["channels"][keys.out("robot", "feelforce", "force")]["messages"] >= 1
+
+
+def test_a_recorder_killed_with_kill_9_leaves_a_file_readable_to_its_last_chunk(router: Procs, tmp_path: Path) -> None:
+    from mcap.stream_reader import StreamReader
+
+    start_robot(router)
+    out = tmp_path / "killed.mcap"
+    rec = router.start("record", "-o", str(out))
+    deadline = time.monotonic() + 60
+    while not out.is_file() or out.stat().st_size < 3 * 8 * 1024:
+        assert time.monotonic() < deadline and rec.poll() is None, "the recorder wrote no chunks"
+        time.sleep(0.1)  # watching the file grow: the event is on disk, in another process
+    router.stop(rec, signal.SIGKILL)
+    msgs, s = record.read(out)
+    assert not s["complete"] and s["messages"] > 50, s  # what was written before the kill is all there
+    assert any(m["key"] == keys.out("robot", "robot", "sonar") for m in msgs)
+    seen = 0
+    with open(out, "rb") as f, pytest.raises(Exception):  # noqa: B017 - mcap raises its own error at the cut
+        for _rec in StreamReader(f).records:  # and the standard reader reads up to the cut
+            seen += 1
+    assert seen > 50
