@@ -202,7 +202,9 @@ def sim_run(procs: Procs, tmp: Path, *args: str) -> dict:
 
 
 def test_sim_run_with_every_module_a_process(procs: Procs, tmp_path: Path) -> None:
-    rep = sim_run(procs, tmp_path, "--system", "explore", "--duration", "60", "--speed", "4", "--seed", "1")
+    # at speed 2 the adapter's 0.3 s watchdog (bus time) is 150 ms of wall time: at 4 it was 75 ms, and a
+    # process delayed that long on 2 busy cores, while TURN steers the whole way, counted as a fault
+    rep = sim_run(procs, tmp_path, "--system", "explore", "--duration", "60", "--speed", "2", "--seed", "1")
     assert rep["collisions"] == 0
     assert rep["sim_time_s"] >= 59.9
     assert len(rep["modules_alive_at_end"]) == 15  # 14 modules and the mediator (the adapter ended the run)
