@@ -113,7 +113,13 @@ class Deployed:
                 self.net.robot,
                 [sys.executable, "-m", "subsume", "router", "--zenoh-config", str(self.router_config)],
                 log=self.dir / "router.log",
+                env={"SUBSUME_LOG": "INFO"},  # it logs the line awaited below
             )
+            deadline = time.monotonic() + timeout
+            while "listening" not in (self.dir / "router.log").read_text():
+                if time.monotonic() > deadline:
+                    raise TimeoutError(f"the secure router did not listen: see {self.dir}/router.log")
+                time.sleep(0.1)  # its log says when it listens: the address is inside the namespace
         self._up("robot")
         self.net.start(
             self.net.robot,

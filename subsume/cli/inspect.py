@@ -130,10 +130,10 @@ def render_ps(procs: dict[str, ProcInfo], should: dict[str, str] | None = None) 
         st = p.status if p is not None else None
         if st is None:
             host = should.get(name, "?")
-            if p is not None and p.alive:
-                state = "STALE (alive, no heartbeat)"  # frozen (SIGSTOP) or its loop is stuck
-            elif p is None and host not in heard_hosts:
+            if name in should and host not in heard_hosts:  # its token may outlive a cut by a lease
                 state = f"unreachable (nothing on host {host} is heard)"
+            elif p is not None and p.alive:
+                state = "STALE (alive, no heartbeat)"  # frozen (SIGSTOP) or its loop is stuck
             else:
                 state = "gone"
             lines.append(f"{name:<18} {'?':<10} {host[:10]:<10} {'?':<12} {'?':>7} {'?':>5} {'?':>8} {'':>22}  {state}")
