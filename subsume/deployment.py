@@ -106,14 +106,13 @@ class Deployment:
             spec.host = self.robot if name == ROBOT else self.host_of(system, name)
         return system
 
-    def settings(self, host: str, env: dict[str, str] | None = None) -> busconfig.BusSettings:
-        """How ``host``'s processes join the bus: its router on loopback, else its own entries."""
+    def settings(self, host: str) -> busconfig.BusSettings:
+        """How ``host``'s processes join the bus: its router on loopback, else its own entries (the
+        manifest's alone: the environment does not change what a manifest says)."""
         h = self.hosts[host]
         if h.router:
-            return busconfig.resolve(connect=[busconfig.DEFAULT_ROUTER], env=env or {})
-        return busconfig.resolve(
-            config_file=h.zenoh_config, mode=h.mode, connect=h.connect, listen=h.listen, env=env or {}
-        )
+            return busconfig.resolve(connect=[busconfig.DEFAULT_ROUTER], env={})
+        return busconfig.resolve(config_file=h.zenoh_config, mode=h.mode, connect=h.connect, listen=h.listen, env={})
 
 
 def _strings(v: Any, file: str, entry: str) -> list[str]:

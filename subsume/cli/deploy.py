@@ -158,7 +158,7 @@ def try_two_hosts(
         typer.echo(net.subsume(net.robot, "ps").stdout)
         cut = d.mark("cut")
         net.cut()
-        typer.echo(f"link cut; `subsume ps` on the robot {0.5:.1f} s later:")
+        typer.echo("link cut; `subsume ps` on the robot half a second later:")
         time.sleep(0.5)
         typer.echo(net.subsume(net.robot, "ps").stdout)
         time.sleep(max(0.0, outage - (time.monotonic() - cut)))
