@@ -1,7 +1,7 @@
 """How far the wall-hugging robot settles from a straight wall, and how that depends on WALL's
-strength and angle (Brooks 1986: the normal components of the repulsive and attractive vectors cancel
-at the right distance). Lock-step runs in the `longwall` world; the distance is the robot surface's
-distance to the wall over the last 40 of 60 sim seconds.
+strength and the distance it bends in towards (Brooks 1986: the normal components of the repulsive
+and attractive vectors cancel at the right distance). Lock-step runs in the `longwall` world; the
+distance is the robot surface's distance to the wall over the last 40 of 60 sim seconds.
 
     python benchmarks/wall_study.py
 """
@@ -22,12 +22,12 @@ from subsume.lockstep import Lockstep
 from subsume.sim import world
 
 STRENGTHS = (0.6, 1.0, 1.5, 2.0, 3.0)
-ANGLES = (100.0, 110.0, 120.0, 130.0, 140.0)
+DISTANCES = (0.2, 0.3, 0.4, 0.6, 0.8)
 
 
-def settle(strength: float, angle: float, seed: int = 0, seconds: float = 60.0) -> tuple[float, float]:
+def settle(strength: float, distance: float, seed: int = 0, seconds: float = 60.0) -> tuple[float, float]:
     s = wiring.load("wall")
-    s.modules["wall"].params.update(strength=strength, angle=-angle)
+    s.modules["wall"].params.update(strength=strength, distance=distance)
     L = Lockstep(s, sim_base(world.load("longwall"), seed=seed))
     L.run(seconds)
     tr = L.base.sim.track
@@ -37,11 +37,11 @@ def settle(strength: float, angle: float, seed: int = 0, seconds: float = 60.0) 
 
 
 def main() -> None:
-    rows = {a: [settle(k, a) for k in STRENGTHS] for a in ANGLES}
-    print("distance from the wall [m], mean ± std over the last 40 s; rows: angle, columns: strength")
-    print("angle  " + "".join(f"{k:>14}" for k in STRENGTHS))
+    rows = {a: [settle(k, a) for k in STRENGTHS] for a in DISTANCES}
+    print("distance from the wall [m], mean ± std over the last 40 s; rows: WALL's distance, columns: strength")
+    print("dist.  " + "".join(f"{k:>14}" for k in STRENGTHS))
     for a, vals in rows.items():
-        print(f"{a:5.0f}° " + "".join(f"{m:8.2f} ±{s:4.2f}" for m, s in vals))
+        print(f"{a:5.2f}  " + "".join(f"{m:8.2f} ±{s:4.2f}" for m, s in vals))
     import matplotlib
 
     matplotlib.use("Agg")
@@ -50,12 +50,12 @@ def main() -> None:
     fig, ax = plt.subplots(figsize=(6, 3.6))
     for a, vals in rows.items():
         ax.errorbar(
-            STRENGTHS, [m for m, _ in vals], yerr=[s for _, s in vals], marker="o", capsize=3, label=f"{a:.0f}°"
+            STRENGTHS, [m for m, _ in vals], yerr=[s for _, s in vals], marker="o", capsize=3, label=f"{a:.1f} m"
         )
     ax.set_xlabel("WALL strength")
     ax.set_ylabel("distance to the wall [m]")
     ax.set_title("where the wall-hugging robot settles", fontsize=10)
-    ax.legend(title="angle", fontsize=8)
+    ax.legend(title="WALL's distance", fontsize=8)
     fig.tight_layout()
     RESULTS.mkdir(parents=True, exist_ok=True)
     fig.savefig(RESULTS / "wall_study.png", dpi=100)

@@ -136,12 +136,13 @@ def test_wall_following_settles_at_a_distance_set_by_walls_strength() -> None:
     sys.path.insert(0, str(ROOT))
     from benchmarks.wall_study import settle
 
-    near_mean, near_std = settle(strength=2.0, angle=120.0)
-    far_mean, far_std = settle(strength=0.6, angle=120.0)
+    near_mean, near_std = settle(strength=2.0, distance=0.3)
+    far_mean, far_std = settle(strength=0.6, distance=0.3)
+    farther_mean, _ = settle(strength=1.0, distance=0.8)
+    nearer_mean, _ = settle(strength=1.0, distance=0.2)
     assert near_std < 0.05 and far_std < 0.05
-    assert 0.3 < near_mean < far_mean < 2.0
-    # |F| ~ 1/d^2 balances strength * |cos(angle)|: d scales as 1/sqrt(strength)
-    assert near_mean / far_mean == pytest.approx(math.sqrt(0.6 / 2.0), rel=0.15)
+    assert 0.3 < near_mean < far_mean - 0.1 < 2.0
+    assert nearer_mean < farther_mean - 0.1  # and WALL's own distance moves it too
 
 
 @pytest.mark.timeout(600)

@@ -129,13 +129,61 @@ def test_avoid_adds_repulsion_to_the_attraction() -> None:
     assert out.distance == pytest.approx(math.sqrt(2))
 
 
-def test_wall_vector_is_at_the_fixed_angle_to_the_force() -> None:
-    s = Script(load_node("wall")(strength=1.0, angle=-120.0))
-    out = s.step(0, force=Force(0.0, 0.5))["attract"]  # wall on the right pushes left
-    assert isinstance(out, Force)
-    assert math.degrees(math.atan2(out.y, out.x)) == pytest.approx(-30.0)
-    # normal components cancel when |force| = strength * cos(60°)
-    assert out.y + 0.5 == pytest.approx(0.0)
+def wall_on_the_right(d: float, ahead: float | None = None) -> Sonar:
+    """A straight wall ``d`` from the robot's surface on its right (and one ``ahead`` across its path)."""
+    r = []
+    for i in range(12):
+        a = A0 + i * math.pi / 6
+        hits = [d / -math.sin(a)] if math.sin(a) < 0 else []
+        if ahead is not None and math.cos(a) > 0:
+            hits.append(ahead / math.cos(a))
+        r.append(min([6.0, *hits]))
+    return Sonar(tuple(r), 6.0, A0)
+
+
+def bearing(f: Message) -> float:
+    assert isinstance(f, Force)
+    return math.degrees(math.atan2(f.y, f.x))
+
+
+def test_wall_runs_along_the_nearest_echo_bent_towards_it_when_far_and_away_when_near() -> None:
+    s = Script(load_node("wall")(distance=0.4, gain=3.0, bend=60.0))
+    assert s.step(0, sonar=wall_on_the_right(0.4)) == {}  # no odometry yet
+    assert bearing(s.step(0.1, sonar=wall_on_the_right(0.4), odometry=odo())["attract"]) == pytest.approx(0, abs=5)
+    assert s.m.state == "following"
+    assert -60 < bearing(s.step(0.2, sonar=wall_on_the_right(0.6))["attract"]) < -20  # too far: in towards it
+    assert 20 < bearing(s.step(0.3, sonar=wall_on_the_right(0.25))["attract"]) < 60  # too near: out
+    # a wall across the path nearer than the one beside: a concave corner, turn away from it (left)
+    assert bearing(s.step(0.4, sonar=wall_on_the_right(0.4, ahead=0.3))["attract"]) > 60
+    left = Script(load_node("wall")(side="left", distance=0.4))
+    left.step(0, odometry=odo())
+    mirrored = Sonar(tuple(reversed(wall_on_the_right(0.6).ranges)), 6.0, A0)
+    assert 20 < bearing(left.step(0.1, sonar=mirrored)["attract"]) < 60  # the mirror image: in towards it, left
+
+
+def test_wall_goes_straight_on_with_no_wall_in_reach_and_leaves_an_island_it_has_lapped() -> None:
+    s = Script(load_node("wall")(reach=1.0, lap=330.0, leave=5.0))
+    s.step(0, odometry=odo(th=0.3), sonar=ring())
+    assert s.m.state == "searching"
+    # the heading is held in the world: as the robot turns, the vector turns back
+    assert bearing(s.step(0.1, odometry=odo(th=0.8), sonar=ring())["attract"]) == pytest.approx(-math.degrees(0.5))
+    # following an island on the right, the robot turns right, a full lap: it leaves, away from it
+    t, th = 0.2, 0.8
+    while s.m.state != "leaving" and t < 20:
+        th -= 0.1
+        out = s.step(t, odometry=odo(th=th), sonar=wall_on_the_right(0.3))
+        t += 0.1
+    assert s.m.state == "leaving" and math.degrees(0.8 - th) == pytest.approx(330, abs=10)
+    assert bearing(out["attract"]) == pytest.approx(90, abs=5)
+    s.step(t + 1.0, odometry=odo(th=th), sonar=wall_on_the_right(0.3))
+    assert s.m.state == "leaving"  # for ``leave`` seconds, whatever it feels
+    s.step(t + 6.0, odometry=odo(th=th), sonar=wall_on_the_right(0.3))
+    assert s.m.state == "following"
+    # inside a room the turns are the other way: laps there are no island
+    r = Script(load_node("wall")())
+    for k in range(100):
+        r.step(k * 0.1, odometry=odo(th=k * 0.1), sonar=wall_on_the_right(0.3))
+    assert r.m.state == "following"
 
 
 def test_integrate_keeps_the_goal_current_as_the_robot_moves() -> None:
