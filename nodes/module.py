@@ -167,3 +167,28 @@ def wrap_angle(a: float) -> float:
     if a <= 0:
         a += 2 * math.pi
     return a - math.pi
+
+
+def clear_way(ranges: tuple[float, ...], angle0: float, angle: float, clearance: float, widest: float) -> float:
+    """The direction nearest ``angle`` (robot frame) that the robot can drive along: once it faces it
+    (nose or tail first), the pair of sonars either side of that end, which COLLIDE watches, sees
+    nothing nearer than ``clearance``. ``angle`` itself when that way is clear, or when no way within
+    ``widest`` of it is: fleeing straight into something that halts the robot is standing still."""
+    n = len(ranges)
+    if n < 2:
+        return angle
+    step = 2 * math.pi / n
+
+    def clear(k: int) -> bool:  # the way between sonar k and k+1
+        return min(ranges[k % n], ranges[(k + 1) % n]) >= clearance
+
+    k = math.floor((angle - angle0) / step + 0.5) - 1  # the boundary nearest ``angle`` lies after sonar k
+    if clear(k):
+        return angle
+    best: tuple[float, float] | None = None
+    for j in range(n):
+        a = angle0 + (j + 0.5) * step
+        off = abs(wrap_angle(a - angle))
+        if off <= widest and clear(j) and (best is None or off < best[0]):
+            best = (off, a)
+    return angle if best is None else wrap_angle(best[1])

@@ -1,23 +1,29 @@
 """RUNAWAY: watches the magnitude of the composite force; if something has got too close, commands
-a run away along the force: a heading and a distance (Brooks 1986, level 0)."""
+a run away along the force: a heading and a distance (Brooks 1986, level 0).
+
+Along the force, unless that way is blocked: caught between a wall in front and something coming
+from behind, the force points at the wall, COLLIDE halts the run, and the robot stands still while it
+is run into. Then it runs the nearest way that is clear (``clear_way``): sideways, out of the line."""
 
 from __future__ import annotations
 
 import math
 from dataclasses import dataclass
 
-from ..bus.messages import Force, Heading
-from .module import NIL, Module, Outputs, Ports
+from ..bus.messages import Force, Heading, Sonar
+from .module import NIL, Module, Outputs, Ports, clear_way
 
 
 class Runaway(Module):
-    inputs = {"force": Force}
+    inputs = {"force": Force, "sonar": Sonar}
     outputs = {"heading": Heading}
 
     @dataclass
     class Params:
         threshold: float = 1.2  # |force| above which the robot flees
         distance: float = 0.5  # how far to run [m]
+        clearance: float = 0.6  # a way is clear when nothing is nearer along it [m]
+        widest: float = 120.0  # the farthest it turns off the force for a clear way [degrees]
 
     def step(self, ports: Ports, now: float) -> Outputs:
         f = ports.get("force", Force)
@@ -27,4 +33,8 @@ class Runaway(Module):
             self.state = NIL
             return {}
         self.state = "fleeing"
-        return {"heading": Heading(math.atan2(f.y, f.x), self.p.distance)}
+        angle = math.atan2(f.y, f.x)
+        ring = ports.get("sonar", Sonar)
+        if ring is not None:
+            angle = clear_way(ring.ranges, ring.angle0, angle, self.p.clearance, math.radians(self.p.widest))
+        return {"heading": Heading(angle, self.p.distance)}

@@ -59,6 +59,19 @@ def test_runaway_flees_only_when_the_force_is_too_large() -> None:
     assert s.m.state == "fleeing"
 
 
+def test_runaway_caught_between_a_wall_ahead_and_something_behind_runs_the_nearest_clear_way() -> None:
+    s = Script(load_node("runaway")(threshold=1.0, clearance=0.6, widest=120.0))
+    s.step(0, sonar=ring())
+    assert s.step(0.1, force=Force(2.0, 0.0))["heading"].angle == pytest.approx(0.0)  # type: ignore[attr-defined]
+    # a wall 0.3 m ahead (the pair COLLIDE watches) and to the left front: the way ahead would be halted
+    s.step(0.2, sonar=ring(s0=0.3, s11=0.3, s1=0.4))
+    out = s.step(0.3, force=Force(2.0, 0.1))["heading"]
+    assert isinstance(out, Heading) and out.angle == pytest.approx(math.radians(-60))  # right, out of the line
+    # boxed in on every side within the widest turn: along the force after all (nothing better)
+    s.step(0.4, sonar=ring(default=0.3))
+    assert s.step(0.5, force=Force(2.0, 0.0))["heading"].angle == pytest.approx(0.0)  # type: ignore[attr-defined]
+
+
 def test_collide_halts_while_something_is_in_front_then_releases() -> None:
     s = Script(load_node("collide")(distance=0.4))
     assert s.step(0, sonar=ring(s1=0.1)) == {}  # 45° is not in the path
@@ -229,7 +242,7 @@ def test_undeclared_ports_and_params_fail_loudly() -> None:
     m = load_node("runaway")()
     p = Ports(type(m).inputs)
     with pytest.raises(PortError):
-        p.get("sonar", Sonar)
+        p.get("odometry", Odometry)
     with pytest.raises(ConfigError, match="no parameter 'gain'"):
         load_node("runaway")(gain=3)
     with pytest.raises(ConfigError, match="no node"):
@@ -291,6 +304,15 @@ def test_avoid_lets_the_goal_yield_when_something_is_too_close() -> None:
     assert isinstance(out, Heading) and out.angle == pytest.approx(math.atan2(0.5, -1.5)) and out.distance == 0.4
 
 
+def test_avoid_in_control_flees_on_the_force_without_waiting_for_the_goal() -> None:
+    s = Script(load_node("avoid")(danger=1.0, stale=1.0))
+    assert "heading" in s.step(0, force=Force(-0.1, 0.0), attract=Force(1.0, 0.0))
+    out = s.step(0.2, force=Force(0.0, 1.5))  # a new force only: RUNAWAY is silenced, AVOID flees now
+    assert isinstance(out["heading"], Heading) and out["heading"].angle == pytest.approx(math.pi / 2)
+    assert s.step(0.3, force=Force(0.0, 0.5)) == {}  # a harmless force waits for the goal
+    assert s.step(1.5, force=Force(0.0, 1.5)) == {}  # the goal is stale: AVOID is not in control, RUNAWAY is
+
+
 def test_integrate_latched_on_a_goal_ignores_another_until_reset() -> None:
     s = Script(load_node("integrate")(latch=1.0))
     g = s.step(0, init=Goal(math.pi / 2, 2.0))["integral"]
@@ -336,3 +358,4 @@ def test_feelforce_feels_an_approaching_echo_where_it_will_be_but_not_its_own_mo
     assert drove[-1] == pytest.approx(plain[-1]), "the robot's own approach is not something coming"
     assert came[0] == pytest.approx(plain[0]), "judged only over a window"
     assert came[-1] > 1.5 * plain[-1] and still.m.state == "approached"
+
