@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import json
 import signal
+import threading
 import time
 from pathlib import Path
 
@@ -86,3 +87,54 @@ def test_a_recorder_killed_with_kill_9_leaves_a_file_readable_to_its_last_chunk(
         for _rec in StreamReader(f).records:  # and the standard reader reads up to the cut
             seen += 1
     assert seen > 50
+
+
+def test_a_replay_puts_the_recorded_payloads_back_in_order_and_a_module_alone_says_what_it_said(
+    router: Procs, tmp_path: Path
+) -> None:
+    """Recorded from before the robot started (so the modules' memories are in the file): replayed onto
+    the bus, a subscriber gets the exact recorded payloads of a key, in order; COLLIDE and RUNAWAY run
+    alone on their recorded inputs say what they said in the run; with a parameter changed, the replay
+    names the first output that differs and exits 1."""
+    from subsume.bus.config import BusSettings
+    from subsume.bus.session import Bus
+
+    out = tmp_path / "wander.mcap"
+    rec = router.start("record", "-o", str(out), "--system", "wander", capture=True)
+    assert rec.stderr is not None
+    while b"recording" not in rec.stderr.readline():  # subscribed: nothing the robot says is missed
+        assert rec.poll() is None
+    for m in ("feelforce", "runaway", "collide", "turn", "forward", "wander", "avoid"):
+        router.start("node", m, "--system", "wander")
+    router.start("mediator", "--system", "wander")
+    router.start("adapter", "--system", "wander", "--world", "suite", "--speed", "4")
+    assert router.run("echo", keys.out("robot", "avoid", "heading"), "-n", "3", timeout=90).returncode == 0
+    assert router.stop(rec, signal.SIGINT, timeout=30) == 0
+    for p in router.procs[1:]:  # the robot is gone (the router stays): the replay is all there is on the bus
+        router.stop(p)
+
+    for m in ("collide", "runaway"):
+        r = router.run("replay", str(out), "--into", m)
+        assert r.returncode == 0 and "reproduces its recorded outputs exactly" in r.stdout, (m, r.stdout, r.stderr)
+    r = router.run("replay", str(out), "--into", "runaway", "--param", "threshold=0.4")
+    assert r.returncode == 1 and "first difference: heading #" in r.stdout, r.stdout
+
+    force = keys.out("robot", "feelforce", "force")
+    recorded = [m["data"] for m in record.read(out)[0] if m["key"] == force]
+    got: list[bytes] = []
+    done = threading.Event()
+
+    def on(_key: str, payload: bytes) -> None:
+        got.append(payload)
+        if len(got) == len(recorded):
+            done.set()
+
+    b = Bus.open(BusSettings(mode="client", connect=[router.endpoint]))
+    try:
+        b.subscribe(force, on)
+        replayer = router.start("replay", str(out), "--speed", "8", "--keys", force, capture=True)
+        assert done.wait(60), f"{len(got)} of {len(recorded)} replayed"
+        assert replayer.wait(30) == 0 and b"replayed" in (replayer.stderr.read() if replayer.stderr else b"")
+    finally:
+        b.close()
+    assert got == recorded  # byte-exact, in the recorded order

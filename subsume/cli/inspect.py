@@ -511,3 +511,70 @@ def info(recording: Annotated[str, typer.Argument(help="An MCAP recording.")]) -
     )
     for topic, c in sorted(s["channels"].items()):
         typer.echo(f"  {topic:<44} {c['schema'] or '-':<10} {c['messages']:>7}")
+
+
+@errors
+def replay(
+    recording: Annotated[str, typer.Argument(help="An MCAP recording (subsume record).")],
+    into: Annotated[
+        str | None,
+        typer.Option("--into", help="Run this module alone on the recorded inputs and compare its outputs."),
+    ] = None,
+    system: Annotated[
+        str | None, typer.Option("--system", "-s", help="The wiring (default: the recording's system).")
+    ] = None,
+    params: Annotated[
+        list[str] | None, typer.Option("--param", help="NAME=VALUE for the module under --into (repeatable).")
+    ] = None,
+    speed: Annotated[float, typer.Option("--speed", help="Bus seconds per wall second, onto the bus.")] = 1.0,
+    keys_: Annotated[
+        list[str] | None, typer.Option("--keys", help="Replay only keys matching these patterns (repeatable).")
+    ] = None,
+    exclude: Annotated[
+        list[str] | None, typer.Option("--exclude", help="Leave out keys matching these patterns (repeatable).")
+    ] = None,
+    zenoh_config: ZenohConfig = None,
+    mode: Mode = None,
+    connect: Connect = None,
+    listen: Listen = None,
+) -> None:
+    """Replay a recording onto the bus in bus-clock order at --speed (echo, wires, a plot or a live
+    layer can run on it); or, with --into MODULE, run that module alone on its recorded inputs and
+    compare its outputs with the recorded ones: exit 0 when every one matches, 1 at the first difference."""
+    from .. import record as rec
+    from .. import replay as rp
+    from .. import wiring
+    from ..procs import parse_params
+    from ..signals import stop_event_on_signals
+
+    messages, s = rec.read(recording)
+    if not s["complete"]:
+        typer.echo(f"{recording}: cut short; replaying it up to its last complete chunk", err=True)
+    if into is not None:
+        name = system or s["metadata"].get("system")
+        if not name:
+            raise ConfigError(f"{recording} does not say which system it recorded: give --system", entry="--system")
+        sysm = wiring.load(name, s["metadata"].get("robot", "robot"))
+        r = rp.into(messages, sysm, into, parse_params(params))
+        for port in sorted(r.recorded):
+            typer.echo(
+                f"  {into}.{port:<12} recorded {r.recorded[port]:>6}  replayed {r.replayed[port]:>6}  "
+                f"matching {r.matched[port]:>6}"
+            )
+        typer.echo(f"{into}: {r.fed} inputs fed, {r.steps} steps, {r.dropped} undecodable inputs dropped")
+        if not r.same:
+            typer.echo(f"first difference: {r.first}")
+            raise typer.Exit(1)
+        typer.echo(f"{into} reproduces its recorded outputs exactly")
+        return
+    chosen = rp.select(messages, keys_ or (), exclude or ())
+    bus = _client(zenoh_config, mode, connect, listen)
+    stop = threading.Event()
+    restore = stop_event_on_signals(stop)
+    try:
+        typer.echo(f"replaying {len(chosen)} messages of {recording} at {speed:g}x (Ctrl-C stops)", err=True)
+        n = rp.republish(bus, chosen, speed, stop)
+        typer.echo(f"replayed {n} messages", err=True)
+    finally:
+        restore.restore()
+        bus.close()
