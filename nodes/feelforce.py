@@ -1,12 +1,14 @@
 """FEELFORCE: every sonar return is a repulsive force falling off as the square of its distance;
 the module sums them into one composite force vector (Brooks 1986, level 0).
 
-An echo that comes closer while the robot stands (nearly) still is something moving towards it: it is
-felt where it will be ``lookahead`` seconds from now, so that RUNAWAY (and AVOID, which adds this
-force to its goal) get the robot out of its way before it is close, not after. Only while the robot
-is still: when it moves, how a range changes depends on the shape of what echoes (driving along a
-wall leaves the ranges to it unchanged, unlike a post's), so the robot's own motion cannot be taken
-out of it reliably — and a moving robot is already getting away.
+An echo that comes closer than the robot's own motion brings it is something moving towards it: it
+is felt where it will be ``lookahead`` seconds from now, so that RUNAWAY (and AVOID, which adds this
+force to its goal) get the robot out of its way before it is close, not after. While the robot stands
+(nearly) still, every echo is judged. While it moves, only the sonars along its path (the pair either
+side of the end it drives towards, or away from): along a ray in the direction of motion any still
+surface's range shrinks at exactly the robot's speed, whatever its shape, so anything closing faster
+is coming; across the path how a range changes depends on the surface (driving along a wall leaves
+the ranges to it unchanged, unlike a post's), and the robot's motion cannot be taken out of it.
 """
 
 from __future__ import annotations
@@ -33,13 +35,14 @@ class Feelforce(Module):
         still: float = 0.03  # the robot moved less than this over the window [m]: it stood still
         jump: float = 1.2  # faster than this is the beam finding another surface, not motion [m/s]
         near: float = 2.5  # only echoes nearer than this [m] are judged
+        axis: float = 0.9  # while moving, only sonars this aligned with the path (cosine of the angle) are judged
 
     def reset(self) -> None:
         super().reset()
         self.past: deque[tuple[float, tuple[float, ...], Odometry | None]] = deque()
 
     def closing(self, ring: Sonar, odo: Odometry | None, now: float) -> list[float]:
-        """Each echo's speed towards the robot standing still [m/s] (0 where not judged)."""
+        """Each echo's own speed towards the robot, the robot's motion taken out [m/s] (0 where not judged)."""
         n = len(ring.ranges)
         out = [0.0] * n
         self.past.append((now, ring.ranges, odo))
@@ -51,12 +54,15 @@ class Feelforce(Module):
             return out
         if abs(wrap_angle(odo.theta - odo0.theta)) > 0.15:
             return out  # the beams swept round: their ranges are of other things
-        if math.hypot(odo.x - odo0.x, odo.y - odo0.y) > self.p.still:
-            return out  # moving: its own motion changes the ranges, by how much depends on the surface
+        moved = (odo.x - odo0.x) * math.cos(odo0.theta) + (odo.y - odo0.y) * math.sin(odo0.theta)
+        moving = math.hypot(odo.x - odo0.x, odo.y - odo0.y) > self.p.still
         for i, (d, d0) in enumerate(zip(ring.ranges, old, strict=True)):
             if d >= min(self.p.near, ring.max_range) or d0 >= ring.max_range:
                 continue
-            c = (d0 - d) / dt
+            a = ring.angle0 + i * 2 * math.pi / n
+            if moving and abs(math.cos(a)) < self.p.axis:
+                continue  # across the path: its own motion changes the range by an unknown amount
+            c = (d0 - d - (moved * math.cos(a) if moving else 0.0)) / dt
             if self.p.approach < c < self.p.jump:
                 out[i] = c
         return out
