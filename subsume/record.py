@@ -127,3 +127,47 @@ def read(path: str | Path) -> tuple[list[dict[str, Any]], dict[str, Any]]:
         "complete": whole,
     }
     return out, summary
+
+
+def path_of(messages: list[dict[str, Any]], robot: str) -> tuple[str, dict[str, list[float]]]:
+    """The robot's path in a recording: the simulator's ground truth (``sim/pose``) when there is one,
+    else the base's odometry (a real robot); (which, {"t", "x", "y"})."""
+    from .bus.messages import Odometry, decode
+    from .errors import MessageError
+
+    for source, key in (("ground truth", keys.sim(robot, "pose")), ("odometry", keys.out(robot, "robot", "odometry"))):
+        t, x, y = [], [], []
+        for m in messages:
+            if m["key"] != key:
+                continue
+            try:
+                h, msg = decode(m["data"])
+            except MessageError:
+                continue
+            if isinstance(msg, Odometry):
+                t.append(h.stamp)
+                x.append(msg.x)
+                y.append(msg.y)
+        if x:
+            return source, {"t": t, "x": x, "y": y}
+    return "", {"t": [], "x": [], "y": []}
+
+
+def control_rows(messages: list[dict[str, Any]], robot: str) -> list[dict[str, Any]]:
+    """The mediators' views in a recording (their ``Wires`` heartbeats) as ``timeline`` rows, timed by
+    the bus clock."""
+    from .bus.messages import Wires, decode
+    from .errors import MessageError
+
+    rows = []
+    prefix = keys.status(robot, "wires@")
+    for m in messages:
+        if not m["key"].startswith(prefix):
+            continue
+        try:
+            h, msg = decode(m["data"])
+        except MessageError:
+            continue
+        if isinstance(msg, Wires):
+            rows.append({"t": h.stamp, "k": "wires", "control": {str(r[0]): str(r[1]) for r in msg.rows}})
+    return rows

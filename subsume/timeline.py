@@ -118,6 +118,28 @@ def first(rows: list[dict[str, Any]], after: float, **match: Any) -> dict[str, A
     return None
 
 
+def draw_control(ax: Any, timeline: dict[str, list[str]], span: float, marks: dict[str, float] | None = None) -> None:
+    """One band per mediated wire on ``ax``, coloured by the source in control each second; ``marks``
+    (seconds from the start) as vertical lines."""
+    import matplotlib.pyplot as plt
+
+    sources = sorted({s for band in timeline.values() for s in band if s})
+    colours = {s: plt.get_cmap("tab10")(i % 10) for i, s in enumerate(sources)}
+    for i, band in enumerate(timeline.values()):
+        for j, src in enumerate(band):
+            if src:
+                ax.barh(i, 1.0, left=j, color=colours[src], edgecolor="none")
+    for name, t in (marks or {}).items():
+        ax.axvline(t, color="black", linestyle="--", linewidth=1)
+        ax.text(t, len(timeline) - 0.4, f" {name}", fontsize=8, va="bottom")
+    ax.set_yticks(range(len(timeline)), list(timeline))
+    ax.set_xlabel("seconds")
+    ax.set_xlim(0, span)
+    ax.set_ylim(-0.6, len(timeline) - 0.1)
+    handles = [plt.Rectangle((0, 0), 1, 1, color=colours[s]) for s in sources]
+    ax.legend(handles, sources, loc="upper left", bbox_to_anchor=(1.0, 1.0), fontsize=8, title="in control")
+
+
 def plot(
     rows: list[dict[str, Any]],
     path: str | Path,
@@ -134,22 +156,8 @@ def plot(
     import matplotlib.pyplot as plt
 
     timeline = control(rows, t0, t1)
-    sources = sorted({s for band in timeline.values() for s in band if s})
-    colours = {s: plt.get_cmap("tab10")(i % 10) for i, s in enumerate(sources)}
     fig, ax = plt.subplots(figsize=(11, 1.2 + 0.7 * max(1, len(timeline))))
-    for i, band in enumerate(timeline.values()):
-        for j, src in enumerate(band):
-            if src:
-                ax.barh(i, 1.0, left=j, color=colours[src], edgecolor="none")
-    for name, t in (marks or {}).items():
-        ax.axvline(t - t0, color="black", linestyle="--", linewidth=1)
-        ax.text(t - t0, len(timeline) - 0.4, f" {name}", fontsize=8, va="bottom")
-    ax.set_yticks(range(len(timeline)), list(timeline))
-    ax.set_xlabel("seconds")
-    ax.set_xlim(0, t1 - t0)
-    ax.set_ylim(-0.6, len(timeline) - 0.1)
-    handles = [plt.Rectangle((0, 0), 1, 1, color=colours[s]) for s in sources]
-    ax.legend(handles, sources, loc="upper left", bbox_to_anchor=(1.0, 1.0), fontsize=8, title="in control")
+    draw_control(ax, timeline, t1 - t0, {name: t - t0 for name, t in (marks or {}).items()})
     ax.set_title(title or "who controlled each mediated wire, second by second", fontsize=10)
     fig.tight_layout()
     fig.savefig(path, dpi=100)

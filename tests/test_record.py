@@ -95,7 +95,7 @@ def test_a_replay_puts_the_recorded_payloads_back_in_order_and_a_module_alone_sa
     """Recorded from before the robot started (so the modules' memories are in the file): replayed onto
     the bus, a subscriber gets the exact recorded payloads of a key, in order; COLLIDE and RUNAWAY run
     alone on their recorded inputs say what they said in the run; with a parameter changed, the replay
-    names the first output that differs and exits 1."""
+    names the first output that differs and exits 1; and the recording plots (path, control timeline)."""
     from subsume.bus.config import BusSettings
     from subsume.bus.session import Bus
 
@@ -138,3 +138,8 @@ def test_a_replay_puts_the_recorded_payloads_back_in_order_and_a_module_alone_sa
     finally:
         b.close()
     assert got == recorded  # byte-exact, in the recorded order
+
+    png = tmp_path / "wander.png"
+    r = router.run("plot", str(out), "-o", str(png), "--world", "suite")
+    assert r.returncode == 0 and "(ground truth)" in r.stdout and png.stat().st_size > 10_000, r.stdout + r.stderr
+    assert int(r.stdout.split(", ")[1].split()[0]) > 0, r.stdout  # the mediator's views: the control timeline

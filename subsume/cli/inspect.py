@@ -578,3 +578,49 @@ def replay(
     finally:
         restore.restore()
         bus.close()
+
+
+@errors
+def plot(
+    recording: Annotated[str, typer.Argument(help="An MCAP recording (subsume record).")],
+    out: Annotated[str, typer.Option("--out", "-o", help="The picture to write (PNG, SVG ...).")] = "run.png",
+    world: Annotated[
+        str | None, typer.Option("--world", "-w", help="Draw the path on this world (default: the recording's).")
+    ] = None,
+) -> None:
+    """Plot a recording: the robot's path in the style of the paper's Figure 9 (ground truth from the
+    simulator when recorded, else odometry), and who controlled each mediated wire over time."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from .. import record as rec
+    from .. import timeline as tl
+    from ..sim import plot as simplot
+    from ..sim import world as worlds
+
+    messages, s = rec.read(recording)
+    robot = s["metadata"].get("robot", "robot")
+    source, track = rec.path_of(messages, robot)
+    rows = rec.control_rows(messages, robot)
+    fig, (ax, bx) = plt.subplots(1, 2, figsize=(13, 5.2), gridspec_kw={"width_ratios": [1, 1.6]})
+    name = world or s["metadata"].get("world")
+    title = f"{s['metadata'].get('system', '')} path ({source or 'none recorded'})"
+    if name:
+        simplot.draw(ax, worlds.load(name), track, title)
+    else:
+        ax.plot(track["x"], track["y"], color="tab:blue", lw=0.9)
+        ax.set_aspect("equal")
+        ax.set_title(title, fontsize=10)
+    if rows:
+        t0, t1 = rows[0]["t"], rows[-1]["t"]
+        tl.draw_control(bx, tl.control(rows, t0, t1), t1 - t0)
+        bx.set_title("who controlled each mediated wire, second by second", fontsize=10)
+    else:
+        bx.text(0.5, 0.5, "no mediator was recorded", ha="center", va="center")
+        bx.axis("off")
+    fig.tight_layout()
+    fig.savefig(out, dpi=100)
+    plt.close(fig)
+    typer.echo(f"{out}: {len(track['x'])} poses ({source or 'no path'}), {len(rows)} mediator views")
