@@ -1,4 +1,5 @@
-"""The processes themselves — one module, the mediator, the hardware adapter, the embedded router —
+"""The processes themselves — one module, the mediator, the hardware adapter, the embedded router, the
+recorder —
 without the CLI framework, so that each of the many module processes starts fast and stays small.
 
 ``subsume node|mediator|adapter|router`` (typer) and ``python -m subsume.procs ...`` (what the launcher
@@ -204,6 +205,24 @@ def run_router(listen: list[str] | None, zenoh_config: str | None = None, connec
     return 0
 
 
+def run_record(c: Common, out: str, world: str | None = None, seed: int | None = None) -> int:
+    """Record the robot's whole bus into ``out`` (MCAP) until SIGTERM: ``up``/``sim run --record``."""
+    from . import record
+    from .bus.session import Bus
+
+    setup_logging()
+    bus = Bus.open(c.settings())
+    stop = threading.Event()
+    stop_event_on_signals(stop)
+    try:
+        record.run_recorder(
+            bus, out, record.default_patterns(c.robot), record.metadata(c.robot, c.system, world=world, seed=seed), stop
+        )
+    finally:
+        bus.close()
+    return 0
+
+
 def _parser() -> argparse.ArgumentParser:
     ap = argparse.ArgumentParser(prog="python -m subsume.procs", description=__doc__)
     sub = ap.add_subparsers(dest="cmd", required=True)
@@ -238,6 +257,11 @@ def _parser() -> argparse.ArgumentParser:
     for opt in ("--port", "--can-interface", "--channel"):  # the same as --hw port=..., as `subsume adapter` has
         a.add_argument(opt)
     common(a)
+    rec = sub.add_parser("record")
+    rec.add_argument("--out", "-o", required=True)
+    rec.add_argument("--world", "-w")
+    rec.add_argument("--seed", type=int)
+    common(rec)
     r = sub.add_parser("router")
     r.add_argument("--listen", "-l", action="append", default=[])
     r.add_argument("--connect", "-e", action="append", default=[])
@@ -255,6 +279,8 @@ def main(argv: list[str] | None = None) -> int:
             return run_node(c, args.module, args.param)
         if args.cmd == "mediator":
             return run_mediator(c, args.host)
+        if args.cmd == "record":
+            return run_record(c, args.out, args.world, args.seed)
         opts = AdapterOptions(
             args.backend,
             args.world,

@@ -84,6 +84,44 @@ def default_patterns(robot: str) -> list[str]:
     return [f"{keys.root(robot)}/**"]
 
 
+READY = "recording"  # the first word the recorder says once it is subscribed (the launcher waits for it)
+
+
+def metadata(robot: str, system: str | None = None, **more: object) -> dict[str, str]:
+    """What a recording says about itself: the robot, the versions, the system and its wiring files'
+    text, and whatever else is known (world, seed)."""
+    import platform
+
+    from . import __version__
+
+    meta = {"robot": robot, "subsume": __version__, "python": platform.python_version()}
+    if system:
+        from . import wiring
+
+        s = wiring.load(system, robot)
+        meta["system"] = s.name
+        meta["wiring"] = json.dumps({f: Path(f).read_text() for f in s.files})
+    meta.update({k: str(v) for k, v in more.items() if v is not None})
+    return meta
+
+
+def run_recorder(
+    bus: Any, out: str, patterns: list[str], meta: dict[str, str], stop: threading.Event, duration: float = 0.0
+) -> Counter[str]:
+    """Record ``patterns`` into ``out`` until ``stop`` is set (or ``duration`` seconds): the recorder
+    process of ``subsume record`` and of ``up``/``sim run --record``; says READY once subscribed."""
+    import sys
+
+    with open(out, "wb") as f:
+        r = McapRecorder(bus, f, patterns, meta)
+        print(f"{READY} {', '.join(patterns)} into {out} (Ctrl-C stops)", file=sys.stderr, flush=True)
+        stop.wait(duration or None)
+        r.close()
+    kept = f"{r.counts['messages']} messages on {len(r.channels)} keys"
+    print(f"{out}: {kept} ({r.counts['undecodable']} undecodable, kept)", file=sys.stderr, flush=True)
+    return r.counts
+
+
 def read(path: str | Path) -> tuple[list[dict[str, Any]], dict[str, Any]]:
     """Every message of a recording, in file order, as far as the file is whole (a recording cut by
     a kill is read up to its last complete chunk): (messages, summary)."""

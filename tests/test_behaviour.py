@@ -202,10 +202,12 @@ def sim_run(procs: Procs, tmp: Path, *args: str) -> dict:
     return json.loads((tmp / "r.json").read_text())
 
 
-def test_sim_run_with_every_module_a_process(procs: Procs, tmp_path: Path) -> None:
+def test_sim_run_with_every_module_a_process_recorded(procs: Procs, tmp_path: Path) -> None:
     # at speed 2 the adapter's 0.3 s watchdog (bus time) is 150 ms of wall time: at 4 it was 75 ms, and a
     # process delayed that long on 2 busy cores, while TURN steers the whole way, counted as a fault
-    rep = sim_run(procs, tmp_path, "--system", "explore", "--duration", "60", "--speed", "2", "--seed", "1")
+    run = tmp_path / "run.mcap"
+    args = ("--system", "explore", "--duration", "60", "--speed", "2", "--seed", "1", "--record", str(run))
+    rep = sim_run(procs, tmp_path, *args)
     assert rep["collisions"] == 0
     assert rep["sim_time_s"] >= 59.9
     assert len(rep["modules_alive_at_end"]) == 15  # 14 modules and the mediator (the adapter ended the run)
@@ -214,6 +216,14 @@ def test_sim_run_with_every_module_a_process(procs: Procs, tmp_path: Path) -> No
     assert rep["watchdog_stops"] == 0 and rep["quiet_ends"] > 0, "TURN and FORWARD end quietly: no fault"
     for field in ("min_clearance_m", "rooms_visited", "door_passages", "coverage", "wall_time_s", "commands_clamped"):
         assert field in rep
+    # --record: a recorder started before the modules kept the run, and says which system and world
+    info = procs.run("info", str(run))
+    assert info.returncode == 0 and "cut short" not in info.stdout and "out/pathplan/attract" in info.stdout
+    for module in ("pathplan", "wander"):  # level 2's planner and level 1's timer, alone on their inputs
+        r = procs.run("replay", str(run), "--into", module)
+        assert r.returncode == 0 and "reproduces its recorded outputs exactly" in r.stdout, r.stdout
+    r = procs.run("plot", str(run), "-o", str(tmp_path / "run.png"))  # the world from the recording
+    assert r.returncode == 0 and "(ground truth)" in r.stdout, r.stdout + r.stderr
 
 
 def test_killing_layers_of_a_running_robot_degrades_gracefully(procs: Procs, tmp_path: Path) -> None:

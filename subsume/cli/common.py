@@ -22,6 +22,10 @@ ZenohConfig = Annotated[
     typer.Option("--zenoh-config", envvar=config.ENV_CONFIG, help="Zenoh JSON5 config file (see deploy/)."),
 ]
 Mode = Annotated[str | None, typer.Option("--mode", help="Zenoh mode: peer, client or router.")]
+RecordOpt = Annotated[
+    str | None,
+    typer.Option("--record", help="Record the whole run into this MCAP file (a recorder process, started first)."),
+]
 Realtime = Annotated[
     bool,
     typer.Option(

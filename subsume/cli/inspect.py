@@ -455,6 +455,8 @@ def record(
     ] = None,
     duration: Annotated[float, typer.Option("--duration", "-d", help="Stop after this many seconds (0: Ctrl-C).")] = 0,
     system: Annotated[str | None, typer.Option("--system", "-s", help="Keep this system's wiring in the file.")] = None,
+    world: Annotated[str | None, typer.Option("--world", "-w", help="Note the world in the file (for plot).")] = None,
+    seed: Annotated[int | None, typer.Option("--seed", help="Note the seed in the file.")] = None,
     robot: Robot = "robot",
     zenoh_config: ZenohConfig = None,
     mode: Mode = None,
@@ -463,36 +465,15 @@ def record(
 ) -> None:
     """Record every key of a robot into an MCAP file: the exact payloads, a schema per message kind,
     arrival and bus-clock times. A kill -9 leaves the file readable up to its last chunk."""
-    import json
-    import platform
-
-    from .. import __version__
     from .. import record as rec
     from ..signals import stop_event_on_signals
 
-    meta = {"robot": robot, "subsume": __version__, "python": platform.python_version()}
-    if system:
-        from .. import wiring
-
-        s = wiring.load(system, robot)
-        meta["system"] = s.name
-        meta["wiring"] = json.dumps({f: open(f).read() for f in s.files})  # noqa: SIM115 - small text files
+    meta = rec.metadata(robot, system, world=world, seed=seed)
     bus = _client(zenoh_config, mode, connect, listen)
     stop = threading.Event()
     restore = stop_event_on_signals(stop)
     try:
-        with open(out, "wb") as f:
-            r = rec.McapRecorder(bus, f, keys_ or rec.default_patterns(robot), meta)
-            typer.echo(
-                f"recording {', '.join(keys_ or rec.default_patterns(robot))} into {out} (Ctrl-C stops)", err=True
-            )
-            stop.wait(duration or None)
-            r.close()
-            typer.echo(
-                f"{out}: {r.counts['messages']} messages on {len(r.channels)} keys "
-                f"({r.counts['undecodable']} undecodable, kept)",
-                err=True,
-            )
+        rec.run_recorder(bus, out, keys_ or rec.default_patterns(robot), meta, stop, duration)
     finally:
         restore.restore()
         bus.close()

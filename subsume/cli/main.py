@@ -7,7 +7,7 @@ from typing import Annotated
 import typer
 
 from . import chaos, deploy, emulate, inspect, processes, systems, up
-from .common import Connect, Listen, Mode, Realtime, Robot, ZenohConfig, errors, settings
+from .common import Connect, Listen, Mode, Realtime, RecordOpt, Robot, ZenohConfig, errors, settings
 
 app = typer.Typer(
     name="subsume",
@@ -61,6 +61,7 @@ def sim_run(
     port: Annotated[int, typer.Option("--router-port", help="Port of the embedded router; 0 picks a free one.")] = 0,
     logs: Annotated[str | None, typer.Option("--logs", help="Write each process's log to DIR/<name>.log.")] = None,
     realtime: Realtime = True,
+    record: RecordOpt = None,
     robot: Robot = "robot",
     zenoh_config: ZenohConfig = None,
     mode: Mode = None,
@@ -87,6 +88,7 @@ def sim_run(
         noise=noise,
         log_dir=logs,
         realtime=realtime,
+        record=record,
     )
     rep = up.run_sim(opts, settings(zenoh_config, mode, connect, listen), report, plot)
     keys = (

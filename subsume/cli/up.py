@@ -41,6 +41,7 @@ from .common import (
     Listen,
     Mode,
     Realtime,
+    RecordOpt,
     Robot,
     ZenohConfig,
     errors,
@@ -99,6 +100,7 @@ class Options:
     hw_args: list[str] = field(default_factory=list)  # --hw KEY=VALUE for the adapter
     realtime: bool = True  # False: every process at normal priority (subsume.realtime)
     deployment: str | None = None  # a manifest (subsume.deployment): then hosts names its one host
+    record: str | None = None  # an MCAP file: a recorder process keeps the whole run, from before the modules start
 
 
 class Stack:
@@ -182,6 +184,8 @@ class Stack:
         # router restarts (a client would go deaf, and the supervisor could not tell hung from unheard)
         self.bus = Bus.open(BusSettings(self.settings.config_file, None, list(self.settings.connect)))
         self.bus.subscribe(keys.status(self.opts.robot), self._on_beat)
+        if self.opts.record and not self.opts.attach:
+            self._start_recorder(self.opts.record)
         first = [f"mediator@{h}" for h in self.mediator_hosts]
         modules = self.modules
         if self.opts.attach:
@@ -228,6 +232,24 @@ class Stack:
             n = len(want) + int(self.run_adapter)
             typer.echo(f"{self.system.name}: {n} processes alive in {time.monotonic() - t0:.2f} s", err=True)
 
+    def _start_recorder(self, out: str, timeout: float = 15.0) -> None:
+        """The recorder first, subscribed before anything else starts: its file holds every message of
+        the run, so that ``replay --into`` starts each module where the run did. It is not restarted
+        (a new one would start the file again)."""
+        from .. import record
+
+        child = self.launcher.spawn(
+            "recorder",
+            ["record", "--out", out, *self.common(), "--world", self.opts.world, "--seed", str(self.opts.seed)],
+        )
+        deadline = time.monotonic() + timeout
+        while not any(ln.startswith(record.READY) for ln in child.tail):
+            if child.proc.poll() is not None or time.monotonic() > deadline:
+                self.stop()
+                raise BusError(f"the recorder did not start:\n{child.last_words()}")
+            time.sleep(0.02)  # its output is read by the launcher's thread: no event to await
+        typer.echo(f"recording the run into {out}", err=True)
+
     def supervisor(self, override: str | None, log: Callable[[str], None]) -> Supervisor:
         """Modules restart per their system file (or ``override``); infrastructure on failure."""
         policies = {m: override or self.system.modules[m].restart for m in self.modules}
@@ -252,8 +274,9 @@ class Stack:
         L = self.launcher
         codes: dict[str, int | None] = {}
         # modules first, then the adapter (zero velocity as it closes), mediators, router last
-        mods = [n for n in L.children if n not in ("robot", "router") and not n.startswith("mediator@")]
-        for group in (mods, ["robot"], [n for n in L.children if n.startswith("mediator@")], ["router"]):
+        mods = [n for n in L.children if n not in ("robot", "router", "recorder") and not n.startswith("mediator@")]
+        mediators = [n for n in L.children if n.startswith("mediator@")]
+        for group in (mods, ["robot"], mediators, ["recorder"], ["router"]):
             codes.update(L.stop_many(group))
         if self.bus is not None:
             self.bus.close()
@@ -324,7 +347,9 @@ def run_sim(
             if robot is None or robot.proc.poll() is not None:
                 break
             stop.wait(0.2)
-        alive_at_end = sorted(n for n, c in stack.launcher.children.items() if c.proc.poll() is None and n != "router")
+        alive_at_end = sorted(
+            n for n, c in stack.launcher.children.items() if c.proc.poll() is None and n not in ("router", "recorder")
+        )
         stop.set()
         if pt is not None:
             pt.join(2.0)
@@ -398,6 +423,7 @@ def up(
         ),
     ] = None,
     realtime_: Realtime = True,
+    record: RecordOpt = None,
     robot: Robot = "robot",
     zenoh_config: ZenohConfig = None,
     mode: Mode = None,
@@ -418,6 +444,7 @@ def up(
     opts.hw_config, opts.hw_args = hw_config, hw_args(port_, can_interface, channel, hw)
     opts.realtime = realtime_
     opts.deployment = deployment_
+    opts.record = record
     below = wiring.below_file(system) if attach else None
     stack = Stack(opts, settings(zenoh_config, mode, connect, listen))
     stop = threading.Event()
