@@ -605,3 +605,50 @@ def plot(
     fig.savefig(out, dpi=100)
     plt.close(fig)
     typer.echo(f"{out}: {len(track['x'])} poses ({source or 'no path'}), {len(rows)} mediator views")
+
+
+@errors
+def view(
+    foxglove: Annotated[bool, typer.Option("--foxglove/--no-foxglove", help="A Foxglove WebSocket server.")] = True,
+    host: Annotated[str, typer.Option("--host", help="Address the server listens on.")] = "127.0.0.1",
+    port: Annotated[int, typer.Option("--port", help="Its port (Foxglove's default).")] = 8765,
+    robot: Robot = "robot",
+    zenoh_config: ZenohConfig = None,
+    mode: Mode = None,
+    connect: Connect = None,
+    listen: Listen = None,
+) -> None:
+    """Look at a running robot in Foxglove: the sonar ring as a laser scan, its pose and path, who
+    controls each mediated wire and every module's state; connect Foxglove to ws://HOST:PORT."""
+    from .. import foxglove_bridge
+    from ..signals import stop_event_on_signals
+
+    if not foxglove:
+        raise ConfigError(
+            "the only viewer is Foxglove (subsume sim view draws a simulated run in a browser)", entry="--no-foxglove"
+        )
+    bus = _client(zenoh_config, mode, connect, listen)
+    stop = threading.Event()
+    restore = stop_event_on_signals(stop)
+    try:
+        typer.echo(f"Foxglove: open a connection to ws://{host}:{port} (Ctrl-C stops)", err=True)
+        counts = foxglove_bridge.serve(bus, robot, host, port, stop)
+        typer.echo(f"translated {counts['translated']} messages, dropped {counts['dropped']} undecodable", err=True)
+    finally:
+        restore.restore()
+        bus.close()
+
+
+@errors
+def export(
+    recording: Annotated[str, typer.Argument(help="An MCAP recording (subsume record).")],
+    out: Annotated[str, typer.Option("--out", "-o", help="The MCAP file for Foxglove to write.")] = "foxglove.mcap",
+) -> None:
+    """Rewrite a recording with Foxglove's schemas (laser scan, poses, transforms, JSON states) so that
+    Foxglove opens it: subsume's own msgpack is not an encoding Foxglove decodes."""
+    from .. import foxglove_bridge
+    from .. import record as rec
+
+    messages, s = rec.read(recording)
+    counts = foxglove_bridge.export(messages, s["metadata"].get("robot", "robot"), out)
+    typer.echo(f"{out}: {counts['translated']} messages for Foxglove ({counts['dropped']} undecodable left out)")
