@@ -43,10 +43,8 @@ class Avoid(Module):
         if force is not None and danger and (ports.new("attract") or (ports.new("force") and in_control)):
             self.state = "fleeing"
             angle = math.atan2(force.y, force.x)
-            ring = ports.get("sonar", Sonar)
-            if ring is not None:
-                angle = clear_way(ring.ranges, ring.angle0, angle, self.p.clearance, math.radians(self.p.widest))
-            return {"heading": Heading(angle, self.p.flee)}
+            way = clear_way(ports.get("sonar", Sonar), angle, self.p.clearance, math.radians(self.p.widest))
+            return {"heading": Heading(way, self.p.flee)}
         if att is None or not ports.new("attract"):
             return {}
         x, y = att.x, att.y

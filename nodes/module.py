@@ -16,7 +16,7 @@ from collections.abc import Mapping
 from dataclasses import dataclass
 from typing import Any, ClassVar, NamedTuple, TypeVar
 
-from ..bus.messages import Header, Message
+from ..bus.messages import Header, Message, Sonar
 from ..errors import ConfigError, PortError
 
 M = TypeVar("M", bound=Message)
@@ -169,14 +169,15 @@ def wrap_angle(a: float) -> float:
     return a - math.pi
 
 
-def clear_way(ranges: tuple[float, ...], angle0: float, angle: float, clearance: float, widest: float) -> float:
+def clear_way(ring: Sonar | None, angle: float, clearance: float, widest: float) -> float:
     """The direction nearest ``angle`` (robot frame) that the robot can drive along: once it faces it
     (nose or tail first), the pair of sonars either side of that end, which COLLIDE watches, sees
-    nothing nearer than ``clearance``. ``angle`` itself when that way is clear, or when no way within
-    ``widest`` of it is: fleeing straight into something that halts the robot is standing still."""
-    n = len(ranges)
-    if n < 2:
+    nothing nearer than ``clearance``. ``angle`` itself when that way is clear, when no way within
+    ``widest`` [rad] of it is (fleeing into something that halts the robot is standing still), or with
+    no sonar frame yet."""
+    if ring is None or len(ring.ranges) < 2:
         return angle
+    ranges, angle0, n = ring.ranges, ring.angle0, len(ring.ranges)
     step = 2 * math.pi / n
 
     def clear(k: int) -> bool:  # the way between sonar k and k+1

@@ -33,8 +33,5 @@ class Runaway(Module):
             self.state = NIL
             return {}
         self.state = "fleeing"
-        angle = math.atan2(f.y, f.x)
-        ring = ports.get("sonar", Sonar)
-        if ring is not None:
-            angle = clear_way(ring.ranges, ring.angle0, angle, self.p.clearance, math.radians(self.p.widest))
-        return {"heading": Heading(angle, self.p.distance)}
+        way = clear_way(ports.get("sonar", Sonar), math.atan2(f.y, f.x), self.p.clearance, math.radians(self.p.widest))
+        return {"heading": Heading(way, self.p.distance)}

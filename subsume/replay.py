@@ -221,15 +221,14 @@ def into(
     # what the module said in the recording's last moments may not have reached the recorder
     cut = end - tail
     for p in cls.outputs:
-        recorded[p] = [x for x in recorded[p] if x[0] <= cut]
-        replayed[p] = [x for x in replayed[p] if x[0] <= cut]
-    for p in cls.outputs:
         a, b = recorded[p], replayed[p]
-        rep.recorded[p], rep.replayed[p] = len(a), len(b)
         k = 0
         while k < min(len(a), len(b)) and same_message(a[k][1], b[k][1], tolerance):
             k += 1
-        rep.matched[p] = k
+        # outputs from after the cut on either side may not have reached the recorder before it stopped
+        if k < max(len(a), len(b)) and min(x[0] for x in (a[k : k + 1] + b[k : k + 1])) > cut:
+            a, b = a[:k], b[:k]
+        rep.recorded[p], rep.replayed[p], rep.matched[p] = len(a), len(b), k
         if k < max(len(a), len(b)):
             t = (a[k] if k < len(a) else b[k])[0]
             d = Difference(p, k, t, a[k][1] if k < len(a) else None, b[k][1] if k < len(b) else None)

@@ -3,12 +3,14 @@
 
 from __future__ import annotations
 
+import contextlib
 import os
 import signal
 import threading
 import time
+from collections.abc import Iterator
 from dataclasses import dataclass
-from typing import Annotated
+from typing import Annotated, Any
 
 import typer
 
@@ -35,6 +37,23 @@ def _client(  # type: ignore[no-untyped-def]
     if s.mode is None and not s.config_file:
         s.mode = "client"  # a tool joins the bus without becoming part of the mesh
     return Bus.open(s)
+
+
+@contextlib.contextmanager
+def _until_stopped(
+    zenoh_config: str | None, mode: str | None, connect: list[str] | None, listen: list[str] | None
+) -> Iterator[tuple[Any, threading.Event]]:
+    """A bus session for a tool that runs until Ctrl-C (or SIGTERM), and the event that says so."""
+    from ..signals import stop_event_on_signals
+
+    bus = _client(zenoh_config, mode, connect, listen)
+    stop = threading.Event()
+    restore = stop_event_on_signals(stop)
+    try:
+        yield bus, stop
+    finally:
+        restore.restore()
+        bus.close()
 
 
 @dataclass
@@ -466,17 +485,10 @@ def record(
     """Record every key of a robot into an MCAP file: the exact payloads, a schema per message kind,
     arrival and bus-clock times. A kill -9 leaves the file readable up to its last chunk."""
     from .. import record as rec
-    from ..signals import stop_event_on_signals
 
     meta = rec.metadata(robot, system, world=world, seed=seed)
-    bus = _client(zenoh_config, mode, connect, listen)
-    stop = threading.Event()
-    restore = stop_event_on_signals(stop)
-    try:
+    with _until_stopped(zenoh_config, mode, connect, listen) as (bus, stop):
         rec.run_recorder(bus, out, keys_ or rec.default_patterns(robot), meta, stop, duration)
-    finally:
-        restore.restore()
-        bus.close()
 
 
 @errors
@@ -526,7 +538,6 @@ def replay(
     from .. import replay as rp
     from .. import wiring
     from ..procs import parse_params
-    from ..signals import stop_event_on_signals
 
     messages, s = rec.read(recording)
     if not s["complete"]:
@@ -549,16 +560,10 @@ def replay(
         typer.echo(f"{into} reproduces its recorded outputs exactly")
         return
     chosen = rp.select(messages, keys_ or (), exclude or ())
-    bus = _client(zenoh_config, mode, connect, listen)
-    stop = threading.Event()
-    restore = stop_event_on_signals(stop)
-    try:
+    with _until_stopped(zenoh_config, mode, connect, listen) as (bus, stop):
         typer.echo(f"replaying {len(chosen)} messages of {recording} at {speed:g}x (Ctrl-C stops)", err=True)
         n = rp.republish(bus, chosen, speed, stop)
         typer.echo(f"replayed {n} messages", err=True)
-    finally:
-        restore.restore()
-        bus.close()
 
 
 @errors
@@ -621,22 +626,15 @@ def view(
     """Look at a running robot in Foxglove: the sonar ring as a laser scan, its pose and path, who
     controls each mediated wire and every module's state; connect Foxglove to ws://HOST:PORT."""
     from .. import foxglove_bridge
-    from ..signals import stop_event_on_signals
 
     if not foxglove:
         raise ConfigError(
             "the only viewer is Foxglove (subsume sim view draws a simulated run in a browser)", entry="--no-foxglove"
         )
-    bus = _client(zenoh_config, mode, connect, listen)
-    stop = threading.Event()
-    restore = stop_event_on_signals(stop)
-    try:
+    with _until_stopped(zenoh_config, mode, connect, listen) as (bus, stop):
         typer.echo(f"Foxglove: open a connection to ws://{host}:{port} (Ctrl-C stops)", err=True)
         counts = foxglove_bridge.serve(bus, robot, host, port, stop)
         typer.echo(f"translated {counts['translated']} messages, dropped {counts['dropped']} undecodable", err=True)
-    finally:
-        restore.restore()
-        bus.close()
 
 
 @errors
