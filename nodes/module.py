@@ -67,6 +67,16 @@ class Ports:
             raise PortError(f"port {port!r} holds {msg.kind}, not {kind.kind}")
         return msg
 
+    def restamp(self, at: float) -> None:
+        """Say every message held arrived at ``at``: the clock changed (wall to simulator time), and an
+        arrival time on the old clock would make a port look fresh or stale for ever."""
+        self._slots = {p: (msg, h, at) for p, (msg, h, _) in self._slots.items()}
+
+    def header(self, port: str) -> Header | None:
+        """Who sent the latest message on ``port`` and its sequence number (None until one arrives)."""
+        slot = self._slots.get(port)
+        return None if slot is None else slot[1]
+
     def new(self, port: str) -> bool:
         """Whether ``port`` received a message since the previous step."""
         if port in self._new:

@@ -2,13 +2,15 @@
 
 ``republish`` puts the recorded payloads back on their keys, paced by their bus-clock stamps, so that
 ``echo``, ``wires``, a plot or a live layer run on a past run. ``into`` is the paper's debugging in
-isolation: one module, fed the recorded messages of the keys its ports listen on (and its reset and
-inhibit keys) in bus-clock order, each at its stamp, with its outputs compared to the ones it sent in
-the run. A module is a pure state machine, so they match, given the recording began before the module
-did (``sim run --record``; one begun mid-run misses what the module remembered) — with one caveat in a
-recording of separate processes: two inputs sent within a bus hop's latency of each other may have
-reached the module in the other order. A difference is then a behaviour change, or that race; the
-report shows where. A recording of the lock-step executor has no such race.
+isolation: one module alone, fed what it had in the run, its outputs compared with the ones it sent.
+A module is a pure state machine, so they match — exactly when the recording holds the module's
+journal (``up``/``sim run --record`` turn it on: its runner says, each step, the bus time and which
+messages were new on which ports). Without one (``subsume record`` joining a running robot), the
+inputs are fed in bus-clock order at their stamps: modules whose inputs come in causal order still
+match, but a recording of separate processes cannot say in which order two inputs sent within a hop's
+latency of each other reached the module, nor the bus time its process read (each extrapolates the
+clock itself), so modules that mix streams by time (TURN, FEELFORCE) can differ for that; and a
+recording begun mid-run lacks what the module remembered.
 """
 
 from __future__ import annotations
@@ -21,7 +23,7 @@ from dataclasses import dataclass, field
 from typing import Any
 
 from .bus import keys
-from .bus.messages import Clock, Message, Signal, decode, peek_kind
+from .bus.messages import Clock, Journal, Message, Signal, decode, peek_kind
 from .errors import ConfigError, MessageError
 from .nodes.module import Ports
 from .record import read
@@ -108,6 +110,8 @@ class IntoReport:
     replayed: dict[str, int] = field(default_factory=dict)
     matched: dict[str, int] = field(default_factory=dict)
     first: Difference | None = None
+    journaled: bool = False  # stepped as the runner's journal says (exact), not by the inputs' stamps
+    missing: int = 0  # journaled inputs the recording does not hold (the recorder lost them)
 
     @property
     def same(self) -> bool:
@@ -140,7 +144,10 @@ def into(
     tail: float = 0.25,
 ) -> IntoReport:
     """Run ``module`` of ``system`` alone on the recorded ``messages`` (as ``record.read`` gives
-    them) and compare its outputs with the recorded ones, but for the last ``tail`` bus seconds."""
+    them) and compare its outputs with the recorded ones, but for the last ``tail`` bus seconds.
+    When the recording holds the module's journal, each step is the runner's own: the same inputs,
+    in the same order, at the same bus time."""
+    messages = list(messages)
     spec = system.modules.get(module)
     if spec is None:
         names = ", ".join(sorted(system.modules))
@@ -182,6 +189,10 @@ def into(
             for p, msg in outs.items():
                 replayed[p].append((now, msg))
 
+    journal_key = keys.journal(robot, module)
+    if any(x["key"] == journal_key for x in messages):
+        end = _journaled(messages, journal_key, port_of, out_port, m, ports, rep, recorded, replayed)
+        return _compare(rep, cls.outputs, recorded, replayed, end - tail, tolerance)
     wanted = set(port_of) | resets | set(out_port) | {inhibit, clock_key}
     ordered = select([x for x in messages if x["key"] in wanted])
     end, clocked = -math.inf, False
@@ -218,14 +229,74 @@ def into(
             step(now, reset=True)
         elif key == inhibit and isinstance(msg, Signal):
             inhibited_until = max(inhibited_until, now + (msg.value if msg.value > 0 else 1.0))
-    # what the module said in the recording's last moments may not have reached the recorder
-    cut = end - tail
-    for p in cls.outputs:
+    return _compare(rep, cls.outputs, recorded, replayed, end - tail, tolerance)
+
+
+Outs = dict[str, list[tuple[float, Message]]]
+
+
+def _journaled(
+    messages: list[dict[str, Any]],
+    journal_key: str,
+    port_of: dict[str, str],
+    out_port: dict[str, str],
+    m: Any,
+    ports: Ports,
+    rep: IntoReport,
+    recorded: Outs,
+    replayed: Outs,
+) -> float:
+    """Step ``m`` as its runner's journal says; returns the last step's bus time."""
+    rep.journaled = True
+    key_of = {port: key for key, port in port_of.items()}
+    held: dict[tuple[str, str, int], tuple[Any, Message]] = {}  # (key, sender, seq) -> message
+    steps: list[tuple[int, Journal]] = []
+    for rec in messages:
+        key = rec["key"]
+        try:
+            header, msg = decode(rec["data"])
+        except MessageError:
+            rep.dropped += key in port_of
+            continue
+        if key == journal_key and isinstance(msg, Journal):
+            steps.append((header.seq, msg))
+        elif key in out_port:
+            recorded[out_port[key]].append((header.stamp, msg))
+        elif key in port_of:
+            held[(key, header.src, header.seq)] = (header, msg)
+    end = -math.inf
+    for _, j in sorted(steps, key=lambda x: x[0]):
+        if j.reset:
+            m.reset()
+        new = set()
+        for port, src, seq in j.inputs:
+            got = held.get((key_of.get(str(port), ""), str(src), int(seq)))
+            if got is None:
+                rep.missing += 1
+                continue
+            ports.put(str(port), got[1], got[0], j.now)
+            new.add(str(port))
+            rep.fed += 1
+        ports.begin_step(frozenset(new))
+        rep.steps += 1
+        outs = m.step(ports, j.now)
+        if not j.inhibited:
+            for p, msg in outs.items():
+                replayed[p].append((j.now, msg))
+        end = j.now
+    return end
+
+
+def _compare(
+    rep: IntoReport, outputs: Iterable[str], recorded: Outs, replayed: Outs, cut: float, tolerance: float
+) -> IntoReport:
+    """Match each port's outputs in order; an output either side has from after ``cut`` (the
+    recording's last moments, which may not have reached the recorder) is not a difference."""
+    for p in outputs:
         a, b = recorded[p], replayed[p]
         k = 0
         while k < min(len(a), len(b)) and same_message(a[k][1], b[k][1], tolerance):
             k += 1
-        # outputs from after the cut on either side may not have reached the recorder before it stopped
         if k < max(len(a), len(b)) and min(x[0] for x in (a[k : k + 1] + b[k : k + 1])) > cut:
             a, b = a[:k], b[:k]
         rep.recorded[p], rep.replayed[p], rep.matched[p] = len(a), len(b), k

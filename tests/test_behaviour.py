@@ -219,9 +219,18 @@ def test_sim_run_with_every_module_a_process_recorded(procs: Procs, tmp_path: Pa
     # --record: a recorder started before the modules kept the run, and says which system and world
     info = procs.run("info", str(run))
     assert info.returncode == 0 and "cut short" not in info.stdout and "out/pathplan/attract" in info.stdout
-    for module in ("pathplan", "wander"):  # level 2's planner and level 1's timer, alone on their inputs
-        r = procs.run("replay", str(run), "--into", module)
-        assert r.returncode == 0 and "reproduces its recorded outputs exactly" in r.stdout, r.stdout
+    # each module's runner journaled its steps: every one, run alone on what it had, says what it said
+    r = procs.run("replay", str(run), "--into", "turn")
+    assert r.returncode == 0 and "as its journal says" in r.stdout and "exactly" in r.stdout, r.stdout
+    from subsume import record, replay, wiring
+
+    messages, _ = record.read(run)
+    system = wiring.load("explore")
+    for module in system.modules:
+        if module != wiring.ROBOT:
+            rep = replay.into(messages, system, module)
+            assert rep.journaled and rep.same and rep.missing == 0, (module, rep)
+            assert sum(rep.matched.values()) > 0 or module in ("giveup", "look"), (module, rep)
     r = procs.run("plot", str(run), "-o", str(tmp_path / "run.png"))  # the world from the recording
     assert r.returncode == 0 and "(ground truth)" in r.stdout, r.stdout + r.stderr
 

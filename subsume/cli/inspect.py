@@ -553,7 +553,10 @@ def replay(
                 f"  {into}.{port:<12} recorded {r.recorded[port]:>6}  replayed {r.replayed[port]:>6}  "
                 f"matching {r.matched[port]:>6}"
             )
-        typer.echo(f"{into}: {r.fed} inputs fed, {r.steps} steps, {r.dropped} undecodable inputs dropped")
+        how = "as its journal says" if r.journaled else "by their stamps (no journal in the recording)"
+        typer.echo(f"{into}: {r.fed} inputs fed {how}, {r.steps} steps, {r.dropped} undecodable inputs dropped")
+        if r.missing:
+            typer.echo(f"{into}: {r.missing} journaled inputs are not in the recording (the recorder lost them)")
         if not r.same:
             typer.echo(f"first difference: {r.first}")
             raise typer.Exit(1)

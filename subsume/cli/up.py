@@ -28,6 +28,7 @@ from .. import deployment, realtime, wiring
 from ..bus import config as busconfig
 from ..bus import keys
 from ..bus.config import BusSettings
+from ..bus.runner import JOURNAL_ENV
 from ..errors import BusError, ConfigError
 from ..launch import Launcher, Supervisor, wait_alive
 from ..signals import stop_event_on_signals
@@ -158,6 +159,8 @@ class Stack:
             env[busconfig.ENV_SYSTEM] = str(Path(self.file).resolve())
         if not opts.realtime:
             env[realtime.ENV] = "off"
+        if opts.record:
+            env[JOURNAL_ENV] = "1"  # each module journals its steps: replay --into is exact
         realtime.wanted({**os.environ, **env})  # a bad SUBSUME_REALTIME fails here, not in every process
         self.launcher = Launcher(self.settings, opts.robot, log_dir=opts.log_dir, env=env)
         self.bus: Any = None
@@ -240,7 +243,17 @@ class Stack:
 
         child = self.launcher.spawn(
             "recorder",
-            ["record", "--out", out, *self.common(), "--world", self.opts.world, "--seed", str(self.opts.seed)],
+            [
+                "record",
+                "--out",
+                out,
+                *self.common(),
+                "--world",
+                self.opts.world,
+                "--seed",
+                str(self.opts.seed),
+                *self._recorder_mode(),
+            ],
         )
         deadline = time.monotonic() + timeout
         while not any(ln.startswith(record.READY) for ln in child.tail):
@@ -249,6 +262,12 @@ class Stack:
                 raise BusError(f"the recorder did not start:\n{child.last_words()}")
             time.sleep(0.02)  # its output is read by the launcher's thread: no event to await
         typer.echo(f"recording the run into {out}", err=True)
+
+    def _recorder_mode(self) -> list[str]:
+        """On the embedded bus the recorder is a client of the router: every publisher learns of its
+        subscription from the router as it connects, before its first message (a peer's is spread
+        by gossip, and a process's first messages could miss it)."""
+        return ["--mode", "client"] if self.start_router and not self.settings.config_file else []
 
     def supervisor(self, override: str | None, log: Callable[[str], None]) -> Supervisor:
         """Modules restart per their system file (or ``override``); infrastructure on failure."""
