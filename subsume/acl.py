@@ -64,6 +64,7 @@ def grants(s: System, robot: str = "robot") -> dict[str, Grant]:
                 g.hear.add(keys.estop(robot))
             elif not p.startswith("mediator@"):
                 g.put |= {keys.out(robot, p, port) for port in s.modules[p].cls.outputs}
+                g.put.add(keys.journal(robot, p))  # its steps, while a run is recorded
             if p in s.modules:
                 g.hear |= set(s.routes(p).values()) | set(s.reset_keys(p))
         plan = s.mediation_plan(host)
