@@ -199,6 +199,44 @@ def test_the_adapter_shows_the_fall_to_passive_and_subsume_reset_re_arms(emu: Cr
         bus.close()
 
 
+def test_a_recording_of_a_real_base_plots_its_path_from_odometry(
+    emu: Create2Emulator, router: Procs, tmp_path: Path
+) -> None:
+    """No simulator, so no ground truth: subsume plot draws the path the base's encoders report."""
+    import signal
+
+    from subsume.bus import keys
+    from subsume.bus.config import BusSettings
+    from subsume.bus.messages import Header, Odometry, Velocity, decode, encode
+    from subsume.bus.session import Bus
+
+    run = tmp_path / "create2.mcap"
+    rec = router.start("record", "-o", str(run), capture=True)
+    assert rec.stderr is not None
+    while b"recording" not in rec.stderr.readline():
+        assert rec.poll() is None
+    router.start("adapter", "--system", "level0", "--backend", "create2", "--port", emu.path)
+    bus = Bus.open(BusSettings(mode="client", connect=[router.endpoint]))
+    moved = []
+    try:
+        bus.subscribe(keys.out("robot", "robot", "odometry"), lambda _k, p: moved.append(decode(p)[1]))
+        assert wait_for_status(bus, "robot", lambda s: s.counters.get("oi_mode") == 2, 15)  # in Safe mode
+        drive = keys.out("robot", "forward", "forward")
+        for i in range(1000):  # FORWARD's command at 20 Hz until the base has gone 0.1 m
+            bus.put(drive, encode(Velocity(0.2, 0.0), Header("forward", i, time.time(), 1)))
+            last = moved[-1] if moved else None
+            if isinstance(last, Odometry) and last.x > 0.1:
+                break
+            time.sleep(0.05)  # the command's period, not a synchronisation
+        assert isinstance(moved[-1], Odometry) and moved[-1].x > 0.1
+    finally:
+        bus.close()
+    assert router.stop(rec, signal.SIGINT, timeout=30) == 0
+    r = router.run("plot", str(run), "-o", str(tmp_path / "create2.png"))
+    assert r.returncode == 0 and "(odometry)" in r.stdout, r.stdout + r.stderr
+    assert int(r.stdout.split(": ")[1].split()[0]) > 10, r.stdout  # poses along the way
+
+
 def test_the_emulator_command_takes_faults_on_stdin(tmp_path: Path) -> None:
     import json
     import os
