@@ -18,9 +18,12 @@ reach it goes straight on rather than circling, until it meets one.
 from __future__ import annotations
 
 import math
+from collections.abc import Mapping
 from dataclasses import dataclass
+from typing import Any
 
 from ..bus.messages import Force, Odometry, Sonar
+from ..errors import ConfigError
 from .module import Module, Outputs, Ports, wrap_angle
 
 
@@ -41,11 +44,18 @@ class Wall(Module):
 
     def reset(self) -> None:
         super().reset()
-        self.theta: float | None = None  # odometry heading, unwrapped, at the last step
+        self.theta: float | None = None  # odometry heading at the last step
         self.turned = 0.0  # turning towards the wall side since following began [rad]
         self.least = 0.0  # the least of ``turned`` so far: laps are counted from there
         self.away = 0.0  # world heading it keeps while leaving an island or searching
         self.until = -math.inf
+
+    @classmethod
+    def make_params(cls, params: Mapping[str, Any], *, where: str | None = None) -> Any:
+        p = super().make_params(params, where=where)
+        if p.side not in ("right", "left"):
+            raise ConfigError(f"wall: side {p.side!r} is neither 'right' nor 'left'", entry=where or "side")
+        return p
 
     @property
     def sign(self) -> float:

@@ -26,7 +26,6 @@ from .bus import keys
 from .bus.messages import Clock, Journal, Message, Signal, decode, peek_kind
 from .errors import ConfigError, MessageError
 from .nodes.module import Ports
-from .record import read
 from .wiring import System
 
 OTHER_CLOCK = 3600.0  # [s] a stamp this far from the bus time so far is on another clock
@@ -306,8 +305,3 @@ def _compare(
             if rep.first is None or d.t < rep.first.t:
                 rep.first = d
     return rep
-
-
-def into_file(path: str, system: System, module: str, params: dict[str, Any] | None = None) -> IntoReport:
-    messages, _ = read(path)
-    return into(messages, system, module, params)

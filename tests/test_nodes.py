@@ -247,6 +247,8 @@ def test_undeclared_ports_and_params_fail_loudly() -> None:
         load_node("runaway")(gain=3)
     with pytest.raises(ConfigError, match="no node"):
         load_node("nonesuch")
+    with pytest.raises(ConfigError, match="neither 'right' nor 'left'"):
+        load_node("wall")(side="rght")
 
 
 def test_wrap_angle() -> None:
