@@ -292,7 +292,8 @@ class Stack:
         self.stopping.set()
         L = self.launcher
         codes: dict[str, int | None] = {}
-        # modules first, then the adapter (zero velocity as it closes), mediators, router last
+        # modules first, then the adapter (zero velocity as it closes), mediators, the recorder (it keeps
+        # everyone's last words), the router last
         mods = [n for n in L.children if n not in ("robot", "router", "recorder") and not n.startswith("mediator@")]
         mediators = [n for n in L.children if n.startswith("mediator@")]
         for group in (mods, ["robot"], mediators, ["recorder"], ["router"]):
