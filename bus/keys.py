@@ -64,6 +64,10 @@ def alive(robot: str, process: str = "*") -> str:
     return f"{PREFIX}/{robot}/alive/{process}"
 
 
+def journal(robot: str, module: str) -> str:
+    return f"{PREFIX}/{robot}/journal/{module}"
+
+
 def estop(robot: str) -> str:
     return f"{PREFIX}/{robot}/hw/estop"
 

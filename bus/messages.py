@@ -493,6 +493,19 @@ class Wires(Message):
     rows: tuple[tuple[str | int | float, ...], ...]
 
 
+@message("journal")
+class Journal(Message):
+    """One step of a module, as its runner took it (only while a run is recorded): the bus time it
+    stepped at, whether a reset came first, whether its outputs were inhibited, and the messages new
+    on its ports, one row each: port, sender, sequence number. With these, ``replay --into`` gives
+    the module exactly what it had, when it had it."""
+
+    now: float
+    reset: bool
+    inhibited: bool
+    inputs: tuple[tuple[str | int, ...], ...]
+
+
 # ---------------------------------------------------------------------------------------------
 
 

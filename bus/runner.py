@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import logging
 import math
+import os
 import threading
 import time
 from collections.abc import Callable, Mapping, Sequence
@@ -26,11 +27,15 @@ from ..nodes.module import Module, Ports
 from . import keys
 from .config import BusSettings
 from .mediation import SeqFilter
-from .messages import Encoder, Message, Signal, decode
+from .messages import Encoder, Journal, Message, Signal, decode
 from .process import STALE_AFTER, BusProcess
 from .session import Publisher
 
 log = logging.getLogger("subsume.runner")
+
+#: "1": every step is journaled on ``journal/<module>`` (``up``/``sim run --record`` set it), so that a
+#: recording holds what each module had when it stepped, and ``replay --into`` is exact.
+JOURNAL_ENV = "SUBSUME_JOURNAL"
 
 #: Given a system (file or name), this module's routes (port -> key) and reset-wire keys in it.
 RoutesFor = Callable[[str], tuple[dict[str, str], list[str]]]
@@ -74,6 +79,9 @@ class ModuleRunner(BusProcess):
         self.counters.update({"overwritten": 0, "inhibited": 0, "steps": 0, "resets": 0, "errors": 0})
         self._outs = {p: _Output(self.bus.publisher(keys.out(robot, name, p))) for p in type(module).outputs}
         self._encode = Encoder()  # used under the step lock only
+        self._journal: _Output | None = None
+        if os.environ.get(JOURNAL_ENV) == "1":
+            self._journal = _Output(self.bus.publisher(keys.journal(robot, name)))
         self._subs: dict[tuple[str, str], Any] = {}  # (port or "reset", key) -> subscriber
         self._route(routes, reset_keys)
 
@@ -167,6 +175,7 @@ class ModuleRunner(BusProcess):
             self._epoch = clock.epoch
             self._next_timer = None
             self._inhibited_until = -math.inf
+            self.ports.restamp(now)  # and what the ports hold arrived, as far as the module can tell, now
         reset = self._reset_requested
         if reset:  # a request made while this runs is merged into this reset, or taken by the next step
             self._reset_requested = False
@@ -183,6 +192,8 @@ class ModuleRunner(BusProcess):
                 self._next_timer = max(self._next_timer + period, now)
         if self._unseen or due or reset:
             self.ports.begin_step(frozenset(self._unseen))
+            if self._journal is not None:
+                self._write_journal(now, reset)
             self._unseen.clear()
             try:
                 outputs = self.module.step(self.ports, now)
@@ -207,6 +218,18 @@ class ModuleRunner(BusProcess):
         if self._next_timer is None:
             return None
         return clock.wall(self._next_timer - clock.now())
+
+    def _write_journal(self, now: float, reset: bool) -> None:
+        j = self._journal
+        assert j is not None
+        rows = []
+        for port in sorted(self._unseen):
+            h = self.ports.header(port)
+            if h is not None:
+                rows.append((port, h.src, h.seq))
+        entry = Journal(now, reset, now < self._inhibited_until, tuple(rows))
+        j.pub.put(self._encode(entry, self.name, j.seq, now, self.boot))
+        j.seq += 1
 
     def _timer_step(self) -> float | None:
         with self._step_lock:
