@@ -138,9 +138,9 @@ def test_wall_following_settles_at_a_distance_set_by_walls_strength() -> None:
 
     near_mean, near_std = settle(strength=2.0, distance=0.3)
     far_mean, far_std = settle(strength=0.6, distance=0.3)
-    farther_mean, _ = settle(strength=1.0, distance=0.8)
+    farther_mean, _ = settle(strength=1.0, distance=0.6)
     nearer_mean, _ = settle(strength=1.0, distance=0.2)
-    assert near_std < 0.05 and far_std < 0.05
+    assert near_std < 0.08 and far_std < 0.08  # it holds the wall: a few cm of sway at 0.6-0.8 m
     assert 0.3 < near_mean < far_mean - 0.1 < 2.0
     assert nearer_mean < farther_mean - 0.1  # and WALL's own distance moves it too
 

@@ -145,21 +145,21 @@ T = 1.0
         "loop2",
         """
 [modules.a]
-node = "wall"
+node = "integrate"
 [modules.b]
-node = "wall"
+node = "integrate"
 [modules.c]
-node = "feelforce"
+node = "door"
 [[wire]]
-from = "c.force"
-to = ["a.force", "b.force"]
+from = "c.door"
+to = ["a.init", "b.init"]
 [[suppress]]
-at = "a.force"
-by = "b.attract"
+at = "a.init"
+by = "b.integral"
 T = 1.0
 [[suppress]]
-at = "b.force"
-by = "a.attract"
+at = "b.init"
+by = "a.integral"
 T = 1.0
 """,
     )
