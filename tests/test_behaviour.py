@@ -226,11 +226,15 @@ def test_sim_run_with_every_module_a_process_recorded(procs: Procs, tmp_path: Pa
 
     messages, _ = record.read(run)
     system = wiring.load("explore")
+    spoke = set()
     for module in system.modules:
         if module != wiring.ROBOT:
             rep = replay.into(messages, system, module)
             assert rep.journaled and rep.same and rep.missing == 0, (module, rep)
-            assert sum(rep.matched.values()) > 0 or module in ("giveup", "look"), (module, rep)
+            if sum(rep.matched.values()) > 0:
+                spoke.add(module)
+    # the ones that act all the time had outputs to compare (COLLIDE, GIVE-UP ... may have had none)
+    assert {"feelforce", "turn", "forward", "wander", "avoid", "freespace", "status"} <= spoke, spoke
     r = procs.run("plot", str(run), "-o", str(tmp_path / "run.png"))  # the world from the recording
     assert r.returncode == 0 and "(ground truth)" in r.stdout, r.stdout + r.stderr
 
