@@ -1,8 +1,12 @@
-"""What security costs: one message through 5 module processes that are clients of the secure router
-(mTLS, user/password, the access rules compiled from the wiring) against the same 5 modules as the
-default peers on a plain router, in the same run, blocks alternating.
+"""What security costs, each against the default peers on a plain router in the same run:
 
-    python benchmarks/secure.py [--rate 200] [--n 2000]
+- a chain: one message through 5 module processes that are clients of the secure router (mTLS,
+  user/password, the access rules compiled from the wiring), blocks alternating;
+- the reflex: a sonar frame to the motor command it causes (FEELFORCE -> RUNAWAY -> mediator -> TURN,
+  with wander's levels 0-1 running), every process a client of the secure router, frames alternating
+  with the same system as peers.
+
+    python benchmarks/secure.py [--rate 200] [--n 2000] [--frames 1000]
 """
 
 from __future__ import annotations
@@ -27,24 +31,36 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--rate", type=float, default=200.0)
     ap.add_argument("--n", type=int, default=2000)
+    ap.add_argument("--frames", type=int, default=1000, help="reflex frames timed")
     args = ap.parse_args()
+    chain(args)
+    reflex(args)
+
+
+def secure_bus(d: Path, system: Path | str) -> tuple[Path, dict[str, Path], str]:
+    """A secure router config for ``system`` (one host), the robot's and the observer's client configs."""
+    gs = acl.grants(wiring.load(str(system)))
+    m = certs.make(d, list(gs), ["127.0.0.1"])
+    sep = f"tls/127.0.0.1:{free_port()}"
+    rc = secure.write(
+        d / "router.json5",
+        secure.router_config([sep], m["ca"], m["router"].key, m["router"].cert, m["users"], acl.access_control(gs)),
+    )
+    conf = {}
+    for role in ("robot", "observer"):
+        mat = m["roles"][role]
+        conf[role] = secure.write(
+            d / f"{role}.json5", secure.client_config([sep], m["ca"], mat.key, mat.cert, role, m["passwords"][role])
+        )
+    return rc, conf, sep
+
+
+def chain(args: argparse.Namespace) -> None:
     with tempfile.TemporaryDirectory() as tmp:
         d = Path(tmp)
         system = chain_system(HOPS, d)
-        gs = acl.grants(wiring.load(str(system)))
-        m = certs.make(d, list(gs), ["127.0.0.1"])
-        sport, pport = free_port(), free_port()
-        sep, pep = f"tls/127.0.0.1:{sport}", f"tcp/127.0.0.1:{pport}"
-        rc = secure.write(
-            d / "router.json5",
-            secure.router_config([sep], m["ca"], m["router"].key, m["router"].cert, m["users"], acl.access_control(gs)),
-        )
-        conf = {}
-        for role in ("robot", "observer"):
-            mat = m["roles"][role]
-            conf[role] = secure.write(
-                d / f"{role}.json5", secure.client_config([sep], m["ca"], mat.key, mat.cert, role, m["passwords"][role])
-            )
+        rc, conf, _ = secure_bus(d, system)
+        pep = f"tcp/127.0.0.1:{free_port()}"
         secure_kids = Children({"SUBSUME_ZENOH_CONFIG": str(conf["robot"])})
         plain_kids = Children({"SUBSUME_ZENOH_CONNECT": pep, "SUBSUME_ZENOH_MODE": "peer"})
         try:
@@ -78,6 +94,89 @@ def main() -> None:
         finally:
             secure_kids.close()
             plain_kids.close()
+
+
+REFLEX_SYSTEM = "wander"
+
+
+def reflex(args: argparse.Namespace) -> None:
+    """The sonar-to-motor reflex, secure against peers, frames alternating 25 ms apart at 20 Hz."""
+    import math
+    import threading
+
+    from subsume.bus.messages import Header, Odometry, Sonar, encode
+
+    modules = [m for m in wiring.load(REFLEX_SYSTEM).modules if m != wiring.ROBOT]
+    with tempfile.TemporaryDirectory() as tmp:
+        d = Path(tmp)
+        rc, conf, _ = secure_bus(d, REFLEX_SYSTEM)
+        pep = f"tcp/127.0.0.1:{free_port()}"
+        stacks = {
+            "secure": Children({"SUBSUME_ZENOH_CONFIG": str(conf["robot"])}),
+            "peers": Children({"SUBSUME_ZENOH_CONNECT": pep, "SUBSUME_ZENOH_MODE": "peer"}),
+        }
+        buses: dict[str, Bus] = {}
+        try:
+            stacks["secure"].subsume("router", "--zenoh-config", str(rc))
+            stacks["peers"].subsume("router", "--listen", pep)
+            time.sleep(1.0)  # both routers listening (a failed start shows as no tokens below)
+            for kids in stacks.values():
+                kids.procs_("mediator", "--system", REFLEX_SYSTEM, "--clock", "wall")
+                for mod in modules:
+                    kids.procs_("node", mod, "--system", REFLEX_SYSTEM, "--clock", "wall")
+            buses = {
+                "secure": Bus.open(BusSettings(config_file=str(conf["robot"]))),  # the bench plays the robot
+                "peers": Bus.open(BusSettings(mode="peer", connect=[pep])),
+            }
+            for b in buses.values():
+                wait_tokens(b, keys.alive("robot"), len(modules) + 1)
+            time.sleep(1.0)  # warm-up: peer links form
+            lock = threading.Lock()
+            sent: dict[str, float] = {}
+            lat: dict[str, list[float]] = {k: [] for k in buses}
+
+            def arrived(kind: str) -> None:
+                t = time.perf_counter()
+                with lock:
+                    t0 = sent.pop(kind, None)
+                    if t0 is not None:
+                        lat[kind].append(t - t0)
+
+            for kind, b in buses.items():
+                b.subscribe(keys.out("robot", "turn", "turn"), lambda _k, _p, kind=kind: arrived(kind))
+                b.put(
+                    keys.out("robot", "robot", "odometry"),
+                    encode(Odometry(0, 0, 0, 0, 0, 0), Header("robot", 0, 0.0, 1)),
+                )
+            ranges = [3.0] * 12
+            ranges[0] = ranges[11] = 0.2  # something close in front: RUNAWAY fires on every frame
+            frame = Sonar(tuple(ranges), 6.0, math.radians(15))
+            t_next = time.perf_counter()
+            for k in range(args.frames + 40):
+                payload = encode(frame, Header("robot", k, time.time(), 1))
+                for kind, b in buses.items():
+                    with lock:
+                        sent[kind] = time.perf_counter()
+                    b.put(keys.out("robot", "robot", "sonar"), payload)
+                    t_next += 0.025
+                    time.sleep(max(0.0, t_next - time.perf_counter()))  # an unanswered frame is not counted
+                    with lock:
+                        sent.pop(kind, None)
+                if k == 39:
+                    for v in lat.values():
+                        v.clear()  # the first 2 s are warm-up
+        finally:
+            for b in buses.values():
+                b.close()
+            for kids in stacks.values():
+                kids.close()
+    n = len(modules) + 1
+    print(line(f"reflex, default peers ({n} processes), 20 Hz", lat["peers"]))
+    print(line("reflex, secure: clients of the mTLS router", lat["secure"], lat["peers"]))
+    answered = ", ".join(f"{k} {len(v)}/{args.frames}" for k, v in lat.items())
+    print(f"frames answered within 25 ms: {answered}")
+    histogram(RESULTS / "secure_reflex.png", lat, "sonar frame to motor command, 20 Hz")
+    print(f"plot: {RESULTS / 'secure_reflex.png'}")
 
 
 if __name__ == "__main__":

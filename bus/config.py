@@ -127,6 +127,16 @@ def _insert(cfg: zenoh.Config, key: str, value: object) -> None:
     cfg.insert_json5(key, json.dumps(value))
 
 
+def connect_endpoints(config_file: str) -> list[str]:
+    """The endpoints a Zenoh config file connects to (JSON5 as Zenoh reads it)."""
+    import zenoh
+
+    try:
+        return list(json.loads(zenoh.Config.from_file(config_file).get_json("connect/endpoints")))
+    except (zenoh.ZError, ValueError) as err:
+        raise ConfigError(f"not a Zenoh config: {err}", file=config_file) from err
+
+
 #: How soon a router re-links to another host's router after a cut: first retry, longest wait [ms]
 RELINK_MS = (100, 500)
 

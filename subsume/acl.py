@@ -16,7 +16,13 @@ what. For a placed system (``subsume.deployment``) and one robot name:
 Zenoh's ACL (1.x) filters per message kind and flow at the router that holds it: a put is checked
 as it comes in from its publisher (ingress) and again as it goes out to each subscriber (egress), so
 hearing a key needs both ``declare_subscriber`` in and ``put`` out. It filters only what passes
-through that router: in a secure deployment every process is its client.
+through that router: in a secure deployment every process is a client of its host's router.
+
+With a router per host (:func:`router_rules`) each router admits its own host's processes, the
+operator and the observer, and the link from every other host's router, whose subject (the far
+router's certificate) may do what that router's own clients may: the far host's grant, the
+operator's and the observer's. Each router checks its own clients one by one; a link carries at most
+what the clients behind it were let say.
 """
 
 from __future__ import annotations
@@ -28,6 +34,7 @@ from .bus import keys
 from .wiring import ROBOT, System
 
 OPERATOR, OBSERVER = "operator", "observer"
+ROUTER_PREFIX = "router-"  # a host's router: its certificate's common name (and user) is router-<host>
 ADAPTER_OUTPUTS = ("sonar", "odometry", "encoders", "bump", "motors")
 
 
@@ -85,20 +92,47 @@ def grants(s: System, robot: str = "robot") -> dict[str, Grant]:
     return out
 
 
+def router_name(host: str) -> str:
+    return f"{ROUTER_PREFIX}{host}"
+
+
+def union(*gs: Grant) -> Grant:
+    return Grant(
+        put=set().union(*(g.put for g in gs)),
+        hear=set().union(*(g.hear for g in gs)),
+        tokens=set().union(*(g.tokens for g in gs)),
+        watch=set().union(*(g.watch for g in gs)),
+    )
+
+
+def router_rules(gs: dict[str, Grant], host: str, robot: str = "robot") -> dict[str, Any]:
+    """The ``access_control`` of ``host``'s own router: its host's processes, the operator and the
+    observer as clients; each other host's router as a link that may carry what its clients may."""
+    hosts = [r for r in gs if r not in (OPERATOR, OBSERVER)]
+    tools = [r for r in (OPERATOR, OBSERVER) if r in gs]
+    links = {router_name(h): union(gs[h], *(gs[t] for t in tools)) for h in hosts if h != host}
+    return access_control(gs, robot, clients=[*([host] if host in gs else []), *tools], links=links)
+
+
 def allowed(g: Grant, action: str, key: str) -> bool:
     """Whether a grant allows ``action`` ("put", "hear", "token", "watch") on ``key``."""
     exprs = {"put": g.put, "hear": g.hear, "token": g.tokens, "watch": g.watch}[action]
     return any(keys.includes(e, key) for e in exprs)
 
 
-def access_control(gs: dict[str, Grant], robot: str = "robot") -> dict[str, Any]:
-    """The router's ``access_control`` section: deny by default, one allow rule set per role. A role
-    is its user name *and* its certificate's common name (both must match)."""
+def access_control(
+    gs: dict[str, Grant], robot: str = "robot", clients: list[str] | None = None, links: dict[str, Grant] | None = None
+) -> dict[str, Any]:
+    """A router's ``access_control`` section: deny by default, one allow rule set per role. A client's
+    role is its user name *and* its certificate's common name (both must match); ``clients``: the
+    roles admitted (default all). ``links``: other routers, known by their certificate's common name
+    alone (the router that accepted a link has no password from it)."""
     rules: list[dict[str, Any]] = []
     policies: list[dict[str, Any]] = []
     subjects: list[dict[str, Any]] = []
     everything = f"{keys.root(robot)}/**"
-    for role, g in gs.items():
+    admitted = {r: gs[r] for r in (clients if clients is not None else gs)}
+    for role, g in [*admitted.items(), *(links or {}).items()]:
         mine: list[str] = []
 
         def rule(
@@ -122,7 +156,10 @@ def access_control(gs: dict[str, Grant], robot: str = "robot") -> dict[str, Any]
         # who listens where: a publisher sends only once it knows of a matching subscriber, and a
         # subscriber's key may be wider than anything one role may put (status/*): metadata, not data
         rule("matching", ["egress"], ["declare_subscriber"], {everything} if g.put else set())
-        subjects.append({"id": role, "usernames": [role], "cert_common_names": [role]})
+        if links and role in links:
+            subjects.append({"id": role, "cert_common_names": [role]})
+        else:
+            subjects.append({"id": role, "usernames": [role], "cert_common_names": [role]})
         policies.append({"id": role, "rules": mine, "subjects": [role]})
     return {
         "enabled": True,

@@ -139,16 +139,25 @@ class Authority:
         return m
 
 
-def make(folder: Path, roles: list[str], router_hosts: list[str]) -> dict[str, Any]:
+def make(
+    folder: Path, roles: list[str], router_hosts: list[str], routers: dict[str, list[str]] | None = None
+) -> dict[str, Any]:
     """A CA, the router's certificate (for ``router_hosts``), one per role, and ``users.txt``
-    (``user:password`` lines); returns the passwords (role -> password) and the paths."""
+    (``user:password`` lines); returns the passwords (role -> password) and the paths. ``routers``:
+    a router per host (host -> the names and addresses it is reached at), each with a certificate
+    and a user ``router-<host>`` (the password it links to the other routers with)."""
+    from .acl import router_name
+
     ca = Authority(folder)
     router = ca.issue(ROUTER, router_hosts)
-    passwords = {r: secrets.token_urlsafe(18) for r in roles}
+    per_host = {h: ca.issue(router_name(h), names) for h, names in (routers or {}).items()}
+    users = [*roles, *(router_name(h) for h in per_host)]
+    passwords = {r: secrets.token_urlsafe(18) for r in users}
     _write(folder / "users.txt", "".join(f"{r}:{pw}\n" for r, pw in passwords.items()).encode())
     return {
         "ca": ca.cert_path,
         "router": router,
+        "routers": per_host,
         "roles": {r: ca.issue(r) for r in roles},
         "passwords": passwords,
         "users": folder / "users.txt",

@@ -22,7 +22,9 @@ robot's host::
 
 Each host's processes are Zenoh peers on that host's router (``router = true``), or, without one,
 join with the host's ``mode``, ``connect``, ``listen`` and ``zenoh_config`` (a path relative to the
-manifest). One mediator per host mediates the wires whose sinks run there, so a cut link costs each
+manifest). A secure host runs its router from a file (``router_config``, what ``subsume deploy
+secure`` writes: mTLS, users, the access rules) and its processes are clients of it by
+``zenoh_config``. One mediator per host mediates the wires whose sinks run there, so a cut link costs each
 side only what came from the other.
 """
 
@@ -42,13 +44,14 @@ if TYPE_CHECKING:
 
 ENV, ENV_HOST = busconfig.ENV_DEPLOYMENT, busconfig.ENV_DEPLOYMENT_HOST
 SINGLE_HOST = "robot"  # the one host of a system run without a manifest
-HOST_KEYS = ("router", "mode", "listen", "connect", "zenoh_config", "layers", "modules", "description")
+HOST_KEYS = ("router", "router_config", "mode", "listen", "connect", "zenoh_config", "layers", "modules", "description")
 
 
 @dataclass
 class Host:
     name: str
     router: bool = False
+    router_config: str | None = None  # the router's own Zenoh config (a secure router); implies router
     mode: str | None = None
     listen: list[str] = field(default_factory=list)
     connect: list[str] = field(default_factory=list)
@@ -110,6 +113,8 @@ class Deployment:
         """How ``host``'s processes join the bus: its router on loopback, else its own entries (the
         manifest's alone: the environment does not change what a manifest says)."""
         h = self.hosts[host]
+        if h.router_config:
+            return busconfig.resolve(config_file=h.zenoh_config, env={})
         if h.router:
             return busconfig.resolve(connect=[busconfig.DEFAULT_ROUTER], env={})
         return busconfig.resolve(config_file=h.zenoh_config, mode=h.mode, connect=h.connect, listen=h.listen, env={})
@@ -121,6 +126,19 @@ def _strings(v: Any, file: str, entry: str) -> list[str]:
     if not isinstance(v, list) or not all(isinstance(x, str) for x in v):
         raise ConfigError(f"expected a list of strings, got {v!r}", file=file, entry=entry)
     return list(v)
+
+
+def _config_file(spec: dict[str, Any], key: str, manifest: str | Path, entry: str) -> str | None:
+    """A Zenoh config file the manifest names, relative to the manifest."""
+    v = spec.get(key)
+    if v is None:
+        return None
+    if not isinstance(v, str):
+        raise ConfigError(f"{key} must be a path", file=str(manifest), entry=entry)
+    p = Path(v) if Path(v).is_absolute() else Path(manifest).parent / v
+    if not p.is_file():
+        raise ConfigError(f"Zenoh config file {str(p)!r} not found", file=str(manifest), entry=entry)
+    return str(p)
 
 
 def load(path: str | Path) -> Deployment:
@@ -169,20 +187,22 @@ def load(path: str | Path) -> Deployment:
         h.mode = mode
         h.listen = _strings(spec.get("listen", []), f, f"{entry}.listen")
         h.connect = _strings(spec.get("connect", []), f, f"{entry}.connect")
-        if h.router and not h.listen:
+        if h.router and not h.listen and "router_config" not in spec:
             raise ConfigError(
                 "a host with a router says where it listens for the other hosts (listen = [...])",
                 file=f,
                 entry=f"{entry}.listen",
             )
-        zc = spec.get("zenoh_config")
-        if zc is not None:
-            if not isinstance(zc, str):
-                raise ConfigError("zenoh_config must be a path", file=f, entry=f"{entry}.zenoh_config")
-            p = Path(zc) if Path(zc).is_absolute() else Path(path).parent / zc
-            if not p.is_file():
-                raise ConfigError(f"Zenoh config file {str(p)!r} not found", file=f, entry=f"{entry}.zenoh_config")
-            h.zenoh_config = str(p)
+        h.zenoh_config = _config_file(spec, "zenoh_config", path, f"{entry}.zenoh_config")
+        h.router_config = _config_file(spec, "router_config", path, f"{entry}.router_config")
+        if h.router_config:
+            h.router = True
+            if not h.zenoh_config:
+                raise ConfigError(
+                    "a host whose router has its own config says how its processes join it (zenoh_config = ...)",
+                    file=f,
+                    entry=f"{entry}.zenoh_config",
+                )
         h.layers = _strings(spec.get("layers", []), f, f"{entry}.layers")
         h.modules = _strings(spec.get("modules", []), f, f"{entry}.modules")
         for what, items in (("layer", h.layers), ("module", h.modules)):

@@ -65,37 +65,34 @@ class Deployed:
         self.up: dict[str, Any] = {}
         self.marks: dict[str, float] = {}
         self.watch_env: dict[str, str] = {}
-        self.router_config: Path | None = None
         if secure:
             self._secure(placed)
 
     def _secure(self, placed: wiring.System) -> None:
-        """One secure router on the robot (mTLS, users, the compiled access rules); every process of
-        both hosts its client, with its host's certificate; the recorder as the observer."""
+        """What ``deploy certs`` and ``deploy secure`` make of the direct manifest: a secure router per
+        host, the workstation's linked to the robot's, every process a client of its own host's router
+        with its host's certificate; the recorder as the observer. ``up --host`` starts each router."""
         from . import acl, certs
         from . import secure as sec
 
         gs = acl.grants(placed)
-        m = certs.make(self.dir / "certs", list(gs), [ROBOT_IP, "127.0.0.1"])
-        ep = [f"tls/{ROBOT_IP}:7447"]
-        self.router_config = sec.write(
-            self.dir / "router.json5",
-            sec.router_config(ep, m["ca"], m["router"].key, m["router"].cert, m["users"], acl.access_control(gs)),
-        )
-        conf = {}
-        for role in ("robot", "offboard", "observer"):
-            mat = m["roles"][role]
-            conf[role] = sec.write(
-                self.dir / f"{role}.json5",
-                sec.client_config(ep, m["ca"], mat.key, mat.cert, role, m["passwords"][role]),
-            )
+        dep = deployment.load(self.manifests["direct"])
+        ips = {"robot": ROBOT_IP, "offboard": OFFBOARD_IP}
+        folder = self.dir / "certs"
+        m = certs.make(folder, list(gs), ["127.0.0.1"], {h: [ip, "127.0.0.1"] for h, ip in ips.items()})
+        files = {n: sec.write(self.dir / n, c) for n, c in sec.configs(dep, gs, folder, m["passwords"]).items()}
         path = self.dir / f"{self.system}-secure.toml"
         path.write_text(
-            f'system = "{self.system}"\n[hosts.robot]\nzenoh_config = "{conf["robot"]}"\n'
-            f'[hosts.offboard]\nzenoh_config = "{conf["offboard"]}"\nlayers = ["{self.top}"]\n'
+            f'system = "{self.system}"\n'
+            + "".join(
+                f'[hosts.{h}]\nrouter_config = "{files[f"{acl.router_name(h)}.json5"]}"\n'
+                f'zenoh_config = "{files[f"{h}.json5"]}"\n'
+                for h in ips
+            )
+            + f'layers = ["{self.top}"]\n'  # the workstation's, the last table
         )
         self.manifests = {"direct": str(path)}
-        self.watch_env = {"SUBSUME_ZENOH_CONFIG": str(conf["observer"])}
+        self.watch_env = {"SUBSUME_ZENOH_CONFIG": str(files["observer.json5"])}
 
     def _up(self, host: str, link: str = "direct") -> None:
         h = self.net.robot if host == "robot" else self.net.offboard
@@ -108,19 +105,9 @@ class Deployed:
     def start(self, timeout: float = 60.0) -> None:
         """The robot's share and its recorder, then the workstation's; returns once the robot hears
         every process of both."""
-        if self.router_config is not None:
-            self.net.start(
-                self.net.robot,
-                [sys.executable, "-m", "subsume", "router", "--zenoh-config", str(self.router_config)],
-                log=self.dir / "router.log",
-                env={"SUBSUME_LOG": "INFO"},  # it logs the line awaited below
-            )
-            deadline = time.monotonic() + timeout
-            while "listening" not in (self.dir / "router.log").read_text():
-                if time.monotonic() > deadline:
-                    raise TimeoutError(f"the secure router did not listen: see {self.dir}/router.log")
-                time.sleep(0.1)  # its log says when it listens: the address is inside the namespace
         self._up("robot")
+        if self.watch_env:  # the recorder is a client of the robot's secure router: once it is up
+            self._await_line(self.dir / "up-robot.log", "processes alive", timeout)
         self.net.start(
             self.net.robot,
             [sys.executable, "-m", "subsume", "deploy", "watch", "--out", str(self.recording)],
@@ -130,6 +117,14 @@ class Deployed:
         self.wait_heard(self.robot_procs, time.monotonic(), timeout)
         self._up("offboard")
         self.wait_heard(self.off_procs, time.monotonic(), timeout)
+
+    def _await_line(self, log: Path, text: str, timeout: float) -> None:
+        """Until ``log`` (another process's) holds ``text``."""
+        deadline = time.monotonic() + timeout
+        while not (log.is_file() and text in log.read_text(errors="replace")):
+            if time.monotonic() > deadline:
+                raise TimeoutError(f"no {text!r} in {log} within {timeout:.0f} s")
+            time.sleep(0.1)  # a file another process appends to: poll it
 
     def restart_offboard(self, link: str, timeout: float = 60.0) -> None:
         """Stop the workstation's share and start it again over another link (``direct``, ``late``)."""

@@ -1,23 +1,43 @@
-"""A secure deployment's Zenoh configs: the router with mTLS, user/password authentication and the
-access rules compiled from the wiring (``subsume.acl``); and one client config per role.
+"""A secure deployment's Zenoh configs: a router per host with mTLS, user/password authentication and
+the access rules compiled for it from the wiring (``subsume.acl``), the routers linked to each other
+as the manifest links them; and one client config per role.
 
-Every process of a secure deployment is a client of that router: a peer could link to another peer
-directly, and the router's access control only filters what passes through it.
+Every process of a secure deployment is a client of its own host's router, on loopback: a peer could
+link to another peer directly, and a router's access control only filters what passes through it.
+With a router per host the robot's own wires never leave the robot's router, so a cut link costs
+it only what came from the other side (one router for both hosts stalled every wire for ~8 s).
 """
 
 from __future__ import annotations
 
 import json
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
-from .bus.config import LEASE_MS
+from .bus.config import LEASE_MS, RELINK_MS
+from .errors import ConfigError
+
+if TYPE_CHECKING:
+    from .acl import Grant
+    from .deployment import Deployment
+
+PORT = 7447  # where each host's processes reach its router: tls/127.0.0.1:PORT
 
 
 def router_config(
-    listen: list[str], ca: Path, key: Path, cert: Path, users: Path, acl: dict[str, Any]
+    listen: list[str],
+    ca: Path,
+    key: Path,
+    cert: Path,
+    users: Path,
+    acl: dict[str, Any],
+    connect: list[str] | None = None,
+    user: str | None = None,
+    password: str | None = None,
 ) -> dict[str, Any]:
-    return {
+    """A secure router; with ``connect``, one of a router per host: it links to the other hosts'
+    routers with its own certificate and ``user``/``password``, re-linking for ever after a cut."""
+    cfg: dict[str, Any] = {
         "mode": "router",
         "listen": {"endpoints": listen},
         "scouting": {"multicast": {"enabled": False}},
@@ -35,6 +55,14 @@ def router_config(
         },
         "access_control": acl,
     }
+    if connect:
+        retry = {"period_init_ms": RELINK_MS[0], "period_max_ms": RELINK_MS[1], "period_increase_factor": 2.0}
+        cfg["connect"] = {"endpoints": connect, "exit_on_failure": False, "timeout_ms": -1, "retry": retry}
+        cfg["transport"]["link"]["tls"] |= {"connect_private_key": str(key), "connect_certificate": str(cert)}
+        if user is None or password is None:
+            raise ValueError("a router that links to another says who it is: user and password")
+        cfg["transport"]["auth"]["usrpwd"] |= {"user": user, "password": password}
+    return cfg
 
 
 def client_config(
@@ -54,6 +82,66 @@ def client_config(
             "auth": {"usrpwd": {"user": user, "password": password}},
         },
     }
+
+
+def tls(endpoint: str, manifest: str, entry: str) -> str:
+    """A manifest's TCP endpoint as the TLS one the secure router uses instead."""
+    proto, _, addr = endpoint.partition("/")
+    if proto not in ("tcp", "tls") or not addr:
+        raise ConfigError(
+            f"a secure router listens and links over TLS; {endpoint!r} is not a tcp/ or tls/ endpoint",
+            file=manifest,
+            entry=entry,
+        )
+    return f"tls/{addr}"
+
+
+def configs(
+    dep: Deployment,
+    gs: dict[str, Grant],
+    certs: Path,
+    passwords: dict[str, str],
+    robot: str = "robot",
+    port: int = PORT,
+) -> dict[str, dict[str, Any]]:
+    """Every Zenoh config of a secure deployment with a router per host, by file name: for each host
+    ``router-<host>.json5`` (it listens where the manifest says and on loopback, links to the routers
+    the manifest links it to, and has the rules :func:`subsume.acl.router_rules` compiles for it) and
+    ``<host>.json5`` for its processes; ``operator.json5`` and ``observer.json5``, for tools run on any
+    host. ``certs``: the folder ``subsume deploy certs`` made (its files are named by role)."""
+    from . import acl
+
+    local = f"tls/127.0.0.1:{port}"
+    out: dict[str, dict[str, Any]] = {}
+
+    def password(user: str) -> str:
+        if user not in passwords:
+            raise ConfigError(
+                f"no user {user!r} (make them with `subsume deploy certs --deployment {dep.file}`)",
+                file=str(certs / "users.txt"),
+            )
+        return passwords[user]
+
+    for h in dep.hosts.values():
+        name = acl.router_name(h.name)
+        listen = [tls(e, dep.file, f"hosts.{h.name}.listen[{i}]") for i, e in enumerate(h.listen)]
+        connect = [tls(e, dep.file, f"hosts.{h.name}.connect[{i}]") for i, e in enumerate(h.connect)]
+        out[f"{name}.json5"] = router_config(
+            [*listen, *([local] if local not in listen else [])],
+            certs / "ca.pem",
+            certs / f"{name}-key.pem",
+            certs / f"{name}-cert.pem",
+            certs / "users.txt",
+            acl.router_rules(gs, h.name, robot),
+            connect=connect,
+            user=name if connect else None,
+            password=password(name) if connect else None,
+        )
+    for role in gs:
+        out[f"{role}.json5"] = client_config(
+            [local], certs / "ca.pem", certs / f"{role}-key.pem", certs / f"{role}-cert.pem", role, password(role)
+        )
+    return out
 
 
 def write(path: Path, config: dict[str, Any]) -> Path:

@@ -47,6 +47,7 @@ OUTSIDE = "elsewhere/anything"
 
 @pytest.fixture(scope="module")
 def deployment(tmp_path_factory: pytest.TempPathFactory) -> Iterator[dict[str, Any]]:
+    """One secure router that every role is a client of."""
     d = tmp_path_factory.mktemp("secure")
     s = wiring.load("explore", deployment=str(MANIFEST))
     gs = acl.grants(s, R)
@@ -62,7 +63,41 @@ def deployment(tmp_path_factory: pytest.TempPathFactory) -> Iterator[dict[str, A
     procs.start("router", "--zenoh-config", str(rc))
     wait_listening(port)
     try:
-        yield {"dir": d, "grants": gs, "certs": m, "endpoint": ep, "procs": procs}
+        yield {"dir": d, "grants": gs, "certs": m, "endpoint": ep, "endpoints": {}, "procs": procs}
+    finally:
+        procs.close()
+
+
+# who is a client of which router when each host has its own: the tools on either side
+AT = {"robot": "robot", "operator": "robot", "offboard": "offboard", "observer": "offboard"}
+
+
+@pytest.fixture(scope="module")
+def per_host(tmp_path_factory: pytest.TempPathFactory) -> Iterator[dict[str, Any]]:
+    """A secure router per host, linked by mTLS, each with the rules `router_rules` compiles for it:
+    the robot's processes and the operator on the robot's, the workstation's and the observer on
+    the workstation's — every probe between them crosses the link."""
+    d = tmp_path_factory.mktemp("secure-per-host")
+    s = wiring.load("explore", deployment=str(MANIFEST))
+    gs = acl.grants(s, R)
+    m = certs.make(d, list(gs), ["127.0.0.1"], {"robot": ["127.0.0.1"], "offboard": ["127.0.0.1"]})
+    ports = {h: free_port() for h in ("robot", "offboard")}
+    ep = {h: f"tls/127.0.0.1:{p}" for h, p in ports.items()}
+    procs = Procs(ports["robot"])
+    procs.env[TAG] = os.environ[TAG] + "-secure-routers"
+    try:
+        for h, other in (("robot", None), ("offboard", "robot")):
+            name = acl.router_name(h)
+            mat = m["routers"][h]
+            cfg = secure.router_config(
+                [ep[h]], m["ca"], mat.key, mat.cert, m["users"], acl.router_rules(gs, h),
+                connect=[ep[other]] if other else None, user=name, password=m["passwords"][name],
+            )  # fmt: skip
+            rc = secure.write(d / f"router-{h}.json5", cfg)
+            procs.start("router", "--zenoh-config", str(rc))
+            wait_listening(ports[h])
+        endpoints = {role: ep[h] for role, h in AT.items()}
+        yield {"dir": d, "grants": gs, "certs": m, "endpoint": ep["robot"], "endpoints": endpoints, "procs": procs}
     finally:
         procs.close()
 
@@ -71,7 +106,7 @@ def client(dep: dict[str, Any], role: str, *, password: str | None = None, mater
     m = dep["certs"]
     mat = m["roles"][role] if material == "own" else material
     cfg = secure.client_config(
-        [dep["endpoint"]],
+        [dep["endpoints"].get(role, dep["endpoint"])],
         m["ca"],
         mat.key if mat else None,
         mat.cert if mat else None,
@@ -82,7 +117,11 @@ def client(dep: dict[str, Any], role: str, *, password: str | None = None, mater
     return Bus.open(BusSettings(config_file=str(path)))
 
 
-def test_every_role_may_put_and_hear_exactly_what_the_wiring_gives_it(deployment: dict[str, Any]) -> None:
+@pytest.mark.parametrize("routers", ["one router", "a router per host"])
+def test_every_role_may_put_and_hear_exactly_what_the_wiring_gives_it(
+    routers: str, request: pytest.FixtureRequest
+) -> None:
+    deployment = request.getfixturevalue("deployment" if routers == "one router" else "per_host")
     gs: dict[str, acl.Grant] = deployment["grants"]
     roles = sorted(gs)
     buses = {r: client(deployment, r) for r in roles}
@@ -128,7 +167,9 @@ def test_every_role_may_put_and_hear_exactly_what_the_wiring_gives_it(deployment
     assert not acl.allowed(gs["robot"], "put", KEYS["level 2 out"])
 
 
-def test_liveliness_tokens_follow_the_rules_too(deployment: dict[str, Any]) -> None:
+@pytest.mark.parametrize("routers", ["one router", "a router per host"])
+def test_liveliness_tokens_follow_the_rules_too(routers: str, request: pytest.FixtureRequest) -> None:
+    deployment = request.getfixturevalue("deployment" if routers == "one router" else "per_host")
     gs: dict[str, acl.Grant] = deployment["grants"]
     watcher = client(deployment, "observer")
     seen: set[str] = set()
@@ -177,8 +218,7 @@ def test_the_shipped_secure_example_is_what_the_commands_make_of_the_wiring(tmp_
     import sys
 
     shipped = ROOT / "deploy" / "secure"
-    args = ["deploy", "secure", "deploy/explore-two-hosts.toml", "--certs", "/etc/subsume/tls"]
-    args += ["--listen", "tls/0.0.0.0:7447", "--connect", "tls/10.77.0.1:7447", "--example", "-o"]
+    args = ["deploy", "secure", "deploy/explore-two-hosts.toml", "--certs", "/etc/subsume/tls", "--example", "-o"]
     r = subprocess.run(
         [sys.executable, "-m", "subsume", *args, str(tmp_path)], capture_output=True, text=True, timeout=60, cwd=ROOT
     )
@@ -264,3 +304,17 @@ def test_the_secure_manifest_places_the_layers_as_the_one_its_rules_are_compiled
     a = wiring.load("explore", deployment=str(MANIFEST))
     b = wiring.load("explore", deployment=str(ROOT / "deploy" / "explore-secure.toml"))
     assert acl.access_control(acl.grants(a)) == acl.access_control(acl.grants(b))
+
+
+def test_deploy_secure_refuses_an_endpoint_a_secure_router_cannot_use(tmp_path: Path) -> None:
+    import subprocess
+    import sys
+
+    m = tmp_path / "m.toml"
+    m.write_text('system = "explore"\n[hosts.robot]\nrouter = true\nlisten = ["udp/10.0.0.1:7447"]\n')
+    r = subprocess.run(
+        [sys.executable, "-m", "subsume", "deploy", "secure", str(m), "--certs", str(tmp_path), "--example"],
+        capture_output=True, text=True, timeout=60, cwd=tmp_path,
+    )  # fmt: skip
+    assert r.returncode == 2, r.stderr
+    assert f"{m}: hosts.robot.listen[0]" in r.stderr and "not a tcp/ or tls/ endpoint" in r.stderr, r.stderr

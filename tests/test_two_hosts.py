@@ -143,14 +143,12 @@ def test_the_tools_work_across_hosts(hosts: partition.Deployed) -> None:
     assert timeline.first(d.rows(), t, k="alive", up=False, proc=frozenset(d.robot_procs)) is None
 
 
-@pytest.mark.xfail(reason="one secure router stalls ~8 s after a cut (README); not yet reliable", strict=False)
-def test_the_same_over_one_secure_router_cut_and_healed(tmp_path: Path) -> None:
-    """The secure deployment over the two hosts: one mTLS router with the compiled access rules on
-    the robot, every process of both hosts its client with its host's certificate. A cut leaves the
-    robot on its own layers; after the heal the workstation's clients reconnect, the same processes.
-    (Measured here: this one router stalls for some 8 s after the cut, and with it every wire of the
-    robot, which are all its clients: the release comes ~11 s after the cut, not T. The printed
-    figure says it; the README says what to do about it.)"""
+def test_the_same_secured_with_a_router_per_host_cut_and_healed(tmp_path: Path) -> None:
+    """The secure deployment over the two hosts: an mTLS router with the access rules compiled for it
+    on each host, the workstation's linked to the robot's; every process a client of its own host's
+    router. A cut leaves the robot on its own layers exactly as in the plain deployment (the robot's
+    wires never leave its router): the hold is released one time constant after the cut; after the
+    heal the routers re-link and the same processes steer again."""
     net = netns.TwoHosts("sec")
     net.env[TAG] = os.environ[TAG] + "-two-hosts"
     try:
@@ -159,13 +157,13 @@ def test_the_same_over_one_secure_router_cut_and_healed(tmp_path: Path) -> None:
         d.wait_holder(0.0, "avoid.attract", {"pathplan"}, 120)
         cut = d.mark("cut")
         net.cut()
-        released = d.wait_holder(cut, "avoid.attract", {"wander"}, d.T + 40)
+        released = d.wait_holder(cut, "avoid.attract", {"wander"}, d.T + 5)
         heal = d.mark("heal")
         net.heal()
         d.wait_heard(d.off_procs, heal, 60)
         d.wait_holder(heal, "avoid.attract", {"pathplan"}, 90)
         o = partition.outage(d, d.rows(), cut, heal, d.mark("end"))
         assert o.collisions == 0 and o.restarted == [] and released["t"] < heal
-        print(f"secure, one router: released {released['t'] - cut:.2f} s after the cut; {o}")
+        print(f"secure, a router per host: released {released['t'] - cut:.2f} s after the cut (T {d.T:g} s); {o}")
     finally:
         net.close()

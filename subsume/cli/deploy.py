@@ -35,7 +35,9 @@ def render_plan(dep: Deployment, s: System, system_arg: str) -> str:
     lines = [f"{dep.file}: {s.name} on {len(dep.hosts)} hosts; the adapter and all not assigned on {dep.robot!r}"]
     for h in dep.hosts.values():
         mods = [m for m, spec in s.modules.items() if spec.host == h.name and m != wiring.ROBOT]
-        if h.router:
+        if h.router_config:
+            how = f"its secure router runs from {h.router_config}; its processes are its clients ({h.zenoh_config})"
+        elif h.router:
             how = f"its router listens on {', '.join(h.listen)}"
             how += f" and links to {', '.join(h.connect)}" if h.connect else ""
             how += "; its processes are peers on it"
@@ -183,17 +185,15 @@ def try_two_hosts(
         net.close()
 
 
-RolesOpt = Annotated[
-    str, typer.Option("--roles", help="Comma-separated roles: the manifest's hosts, operator, observer.")
-]
-
-
 @app.command("acl")
 @errors
 def acl_cmd(
     manifest: ManifestArg,
     system: SystemOpt = None,
     robot: Robot = "robot",
+    host: Annotated[
+        str | None, typer.Option("--host", help="The rules of this host's own router (its clients and links).")
+    ] = None,
     out: Annotated[str | None, typer.Option("--out", "-o", help="Write it here (JSON) instead of printing.")] = None,
 ) -> None:
     """The router's access rules compiled from the wiring and the manifest: deny by default; each host
@@ -202,8 +202,12 @@ def acl_cmd(
 
     from .. import acl
 
-    _, s = placed(manifest, system)
-    text = json.dumps(acl.access_control(acl.grants(s, robot)), indent=2) + "\n"
+    dep, s = placed(manifest, system)
+    gs = acl.grants(s, robot)
+    if host is not None:
+        deployment.host_or_error(dep, host)
+    rules = acl.router_rules(gs, host, robot) if host else acl.access_control(gs, robot)
+    text = json.dumps(rules, indent=2) + "\n"
     if out:
         Path(out).write_text(text)
         typer.echo(f"wrote {out}")
@@ -215,19 +219,41 @@ def acl_cmd(
 @errors
 def certs_cmd(
     folder: Annotated[str, typer.Argument(help="Where the CA, keys, certificates and users.txt go.")],
-    roles: RolesOpt = "robot,offboard,operator,observer",
+    manifest: Annotated[
+        str | None,
+        typer.Option("--deployment", help="A router per host of this manifest; roles: its hosts, operator, observer."),
+    ] = None,
+    roles: Annotated[
+        str | None,
+        typer.Option("--roles", help="Comma-separated roles (default: the manifest's hosts, operator, observer)."),
+    ] = None,
     router_host: Annotated[
-        list[str] | None, typer.Option("--router-host", help="A name or address the router is reached at (repeatable).")
+        list[str] | None,
+        typer.Option("--router-host", help="Another name or address every router is reached at (repeatable)."),
     ] = None,
 ) -> None:
-    """A CA, the router's certificate, one key and certificate per role (common name = role) and a
-    users file with generated passwords; every file readable by its owner only."""
-    from .. import certs
+    """A CA, a key and certificate per role (common name = role) and per host's router (router-<host>,
+    valid for the addresses the manifest has it listen on, and loopback), and a users file with
+    generated passwords; every file readable by its owner only."""
+    from .. import acl, certs
 
-    names = [r for r in roles.split(",") if r]
-    m = certs.make(Path(folder), names, router_host or ["localhost", "127.0.0.1"])
-    typer.echo(f"{folder}: ca.pem, router-key.pem/-cert.pem, {', '.join(f'{r}-key.pem/-cert.pem' for r in names)}")
-    typer.echo(f"users: {m['users']} ({len(names)} users, passwords generated)")
+    extra = router_host or []
+    routers: dict[str, list[str]] = {}
+    hosts: list[str] = []
+    if manifest:
+        dep = deployment.load(manifest)
+        hosts = list(dep.hosts)
+        for h in dep.hosts.values():
+            addrs = [e.partition("/")[2].rsplit(":", 1)[0].strip("[]") for e in h.listen]
+            routers[h.name] = sorted(
+                {*(a for a in addrs if a not in ("0.0.0.0", "::")), "127.0.0.1", "localhost", *extra}
+            )
+    default = [*(hosts or ["robot", "offboard"]), acl.OPERATOR, acl.OBSERVER]
+    names = [r for r in roles.split(",") if r] if roles else default
+    m = certs.make(Path(folder), names, extra or ["localhost", "127.0.0.1"], routers)
+    made = ["ca.pem", *(f"{acl.router_name(h)}-key.pem/-cert.pem" for h in routers), "router-key.pem/-cert.pem"]
+    typer.echo(f"{folder}: {', '.join(made)}, {', '.join(f'{r}-key.pem/-cert.pem' for r in names)}")
+    typer.echo(f"users: {m['users']} ({len(m['passwords'])} users, passwords generated)")
 
 
 @app.command("secure")
@@ -235,43 +261,34 @@ def certs_cmd(
 def secure_cmd(
     manifest: ManifestArg,
     certs_dir: Annotated[str, typer.Option("--certs", help="The folder `subsume deploy certs` made.")],
-    listen: Annotated[str, typer.Option("--listen", help="The router's TLS endpoint.")] = "tls/127.0.0.1:7447",
-    connect: Annotated[
-        str | None, typer.Option("--connect", help="Where the clients reach it (default: --listen).")
-    ] = None,
     out: Annotated[str, typer.Option("--out", "-o", help="Where the configs go.")] = "secure",
+    port: Annotated[
+        int, typer.Option("--port", help="Where each host's processes reach its router (loopback).")
+    ] = 7447,
     system: SystemOpt = None,
     robot: Robot = "robot",
     example: Annotated[
         bool, typer.Option("--example", help="Placeholder passwords; the certificate folder need not exist yet.")
     ] = False,
 ) -> None:
-    """The secure router's config (mTLS, users, the compiled access rules) and one client config per
-    role: every process of a secure deployment is a client of that router."""
+    """A secure router's config per host of the manifest (mTLS, users, the access rules compiled for
+    it; linked to the other hosts' routers as the manifest links them) and one client config per role:
+    every process of a secure deployment is a client of its own host's router."""
     from .. import acl, secure
 
-    _, s = placed(manifest, system)
+    dep, s = placed(manifest, system)
     gs = acl.grants(s, robot)
     c = Path(certs_dir)
-    passwords = {r: "CHANGE-ME" for r in gs} if example else _passwords(c / "users.txt")
-    o = Path(out)
-    secure.write(
-        o / "router.json5",
-        secure.router_config(
-            [listen], c / "ca.pem", c / "router-key.pem", c / "router-cert.pem", c / "users.txt", acl.access_control(gs)
-        ),
+    users = [*gs, *(acl.router_name(h) for h in dep.hosts)]
+    passwords = {r: "CHANGE-ME" for r in users} if example else _passwords(c / "users.txt")
+    files = secure.configs(dep, gs, c, passwords, robot, port)
+    for name, cfg in files.items():
+        secure.write(Path(out) / name, cfg)
+    typer.echo(f"{out}/: {', '.join(files)}")
+    typer.echo(
+        "on each host: subsume up SYSTEM --deployment M --host H, where M gives each host "
+        f'router_config = "{out}/router-H.json5" and zenoh_config = "{out}/H.json5"'
     )
-    reach = [connect or listen.replace("0.0.0.0", "127.0.0.1")]
-    for role in gs:
-        if role not in passwords:
-            raise ConfigError(
-                f"no user {role!r} (make it with `subsume deploy certs --roles`)", file=str(c / "users.txt")
-            )
-        cfg = secure.client_config(
-            reach, c / "ca.pem", c / f"{role}-key.pem", c / f"{role}-cert.pem", role, passwords[role]
-        )
-        secure.write(o / f"{role}.json5", cfg)
-    typer.echo(f"{out}/router.json5 and a client config per role: {', '.join(gs)}")
 
 
 def _passwords(users: Path) -> dict[str, str]:

@@ -51,11 +51,11 @@ from .common import (
 )
 
 
-def _port_free(port: int) -> bool:
+def _port_free(port: int, host: str = "127.0.0.1") -> bool:
     with socket.socket() as s:
         s.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
         try:
-            s.bind(("127.0.0.1", port))
+            s.bind((host, port))
         except OSError:
             return False
     return True
@@ -67,17 +67,33 @@ def free_port() -> int:
         return int(s.getsockname()[1])
 
 
-def _wait_listening(port: int, timeout: float, launcher: Launcher) -> None:
+def _wait_listening(at: tuple[str, int], timeout: float, launcher: Launcher) -> None:
+    host, port = at
     deadline = time.monotonic() + timeout
     while time.monotonic() < deadline:
         if launcher.exited():
-            raise BusError(f"the embedded router exited at start (see its log); is port {port} free?")
+            raise BusError(f"the router exited at start (see its log); is port {port} on {host} free?")
         try:
-            with socket.create_connection(("127.0.0.1", port), timeout=0.2):
+            with socket.create_connection((host, port), timeout=0.2):
                 return
         except OSError:
             time.sleep(0.02)  # polling a TCP port: there is no event to await here
-    raise BusError(f"the embedded router did not listen on port {port} within {timeout:.0f} s")
+    raise BusError(f"the router did not listen on {host}:{port} within {timeout:.0f} s")
+
+
+def _local_endpoint(client_config: str | None, manifest: str, host: str) -> tuple[str, int]:
+    """Where a host's processes reach its own router: the first endpoint their config connects to."""
+    eps = busconfig.connect_endpoints(client_config) if client_config else []
+    try:
+        addr, port = eps[0].split("/", 1)[1].rsplit(":", 1)
+        return addr.strip("[]"), int(port)
+    except (IndexError, ValueError):
+        raise ConfigError(
+            f"the processes' config {client_config!r} does not say where they reach the host's router "
+            "(connect.endpoints, as `subsume deploy secure` writes it)",
+            file=manifest,
+            entry=f"hosts.{host}.zenoh_config",
+        ) from None
 
 
 @dataclass
@@ -124,10 +140,17 @@ class Stack:
         hosts = opts.hosts or self.system.hosts()
         self.router_listen = [f"tcp/127.0.0.1:{opts.port}"]
         self.router_connect: list[str] = []
+        self.router_args: list[str] = []  # a router from its own config file
+        self.router_at = ("127.0.0.1", opts.port)  # where it is awaited
         configured = bool(bus_settings.config_file or bus_settings.connect or bus_settings.mode)
         if dep is not None and not configured:
             me = dep.hosts[hosts[0]]
-            if me.router:  # this host's router links to the other hosts'; its processes are peers on it
+            if me.router_config:  # a secure router of its own; its processes its clients
+                self.router_args = ["--zenoh-config", me.router_config]
+                self.settings = dep.settings(me.name)
+                self.router_at = _local_endpoint(self.settings.config_file, dep.file, me.name)
+                opts.router = True if opts.router is None else opts.router
+            elif me.router:  # this host's router links to the other hosts'; its processes are peers on it
                 self.router_listen += me.listen
                 self.router_connect = me.connect
                 opts.router = True if opts.router is None else opts.router
@@ -144,7 +167,14 @@ class Stack:
         self.start_router = start_router
         if opts.attach and not (self.settings.config_file or self.settings.connect):
             self.settings.connect = [f"tcp/127.0.0.1:{opts.port}"]  # the bus of the `subsume up` below
-        if start_router:
+        if start_router and self.router_args:
+            if not _port_free(self.router_at[1], self.router_at[0]):
+                raise ConfigError(
+                    f"port {self.router_at[1]} on {self.router_at[0]} is taken (another `subsume up`?)",
+                    file=dep.file if dep else None,
+                    entry=f"hosts.{hosts[0]}.router_config",
+                )
+        elif start_router:
             if not _port_free(opts.port):
                 raise ConfigError(
                     f"port {opts.port} on 127.0.0.1 is taken (another `subsume up`?): pass --router-port, "
@@ -181,8 +211,8 @@ class Stack:
         if self.start_router:
             args = [a for e in self.router_listen for a in ("--listen", e)]
             args += [a for e in self.router_connect for a in ("--connect", e)]
-            L.spawn("router", ["router", *args])
-            _wait_listening(self.opts.port, 10.0, L)
+            L.spawn("router", ["router", *(self.router_args or args)])
+            _wait_listening(self.router_at, 10.0, L)
         # a peer like the children, so that it hears their heartbeats over direct links even while the
         # router restarts (a client would go deaf, and the supervisor could not tell hung from unheard)
         self.bus = Bus.open(BusSettings(self.settings.config_file, None, list(self.settings.connect)))
