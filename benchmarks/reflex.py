@@ -10,9 +10,9 @@ RUNAWAY fires on every frame) and listens to TURN's motor output. As ``subsume u
 modules and the mediator run at real-time priority (subsume.realtime); so do this process, as a motor
 base's adapter would, and the five raw relays. ``--no-realtime`` runs everything at normal priority.
 
-About 5 % of frames get no answer within 25 ms, in runs of 10: each time AVOID sends a heading (on
-WANDER's new heading, every 10 s), it suppresses RUNAWAY's heading into TURN for its time constant,
-T = 0.5 s — the paper's semantics, not lost or late messages.
+A frame is answered by the first motor command it causes: a turn, or a drive when the way out is
+straight back (FORWARD reverses rather than turn round). A frame unanswered within 25 ms is counted
+as such, not timed.
 """
 
 from __future__ import annotations
@@ -69,7 +69,8 @@ def main() -> None:
                 if t0 is not None:
                     lat[kind].append(t - t0)
 
-        bus.subscribe(keys.out("robot", "turn", "turn"), lambda _k, _p: arrived("reflex"))
+        for motors in system.routes(wiring.ROBOT).values():  # a turn or a drive, whichever comes first
+            bus.subscribe(motors, lambda _k, _p: arrived("reflex"))
         bus.subscribe(raw[-1], lambda _k, _p: arrived("raw"))
         bus.put(keys.out("robot", "robot", "odometry"), encode(Odometry(0, 0, 0, 0, 0, 0), Header("robot", 0, 0.0, 1)))
         ranges = [3.0] * 12

@@ -143,7 +143,8 @@ def reflex(args: argparse.Namespace) -> None:
                         lat[kind].append(t - t0)
 
             for kind, b in buses.items():
-                b.subscribe(keys.out("robot", "turn", "turn"), lambda _k, _p, kind=kind: arrived(kind))
+                for motors in wiring.load(REFLEX_SYSTEM).routes(wiring.ROBOT).values():  # turn or drive: first counts
+                    b.subscribe(motors, lambda _k, _p, kind=kind: arrived(kind))
                 b.put(
                     keys.out("robot", "robot", "odometry"),
                     encode(Odometry(0, 0, 0, 0, 0, 0), Header("robot", 0, 0.0, 1)),
