@@ -79,10 +79,14 @@ BAD = {
     "robot not a host": ('robot = "base"\n[hosts.robot]\n', "robot", "'base' is not one of the hosts"),
     "a router nowhere to listen": ("[hosts.robot]\nrouter = true\n", "hosts.robot.listen", "says where it listens"),
     "a secure router's config missing": (
-        '[hosts.robot]\nrouter_config = "nowhere.json5"\n', "hosts.robot.router_config", "not found"
+        '[hosts.robot]\nrouter_config = "nowhere.json5"\n',
+        "hosts.robot.router_config",
+        "not found",
     ),
     "a secure router, its processes' config not said": (
-        f'[hosts.robot]\nrouter_config = "{SHIPPED_ROUTER}"\n', "hosts.robot.zenoh_config", "how its processes join"
+        f'[hosts.robot]\nrouter_config = "{SHIPPED_ROUTER}"\n',
+        "hosts.robot.zenoh_config",
+        "how its processes join",
     ),
     "a bad mode": ('[hosts.robot]\nmode = "star"\n', "hosts.robot.mode", "'star' is not one of"),
     "no hosts": ('system = "explore"\n', "hosts", "names its hosts"),

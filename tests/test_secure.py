@@ -318,3 +318,42 @@ def test_deploy_secure_refuses_an_endpoint_a_secure_router_cannot_use(tmp_path: 
     )  # fmt: skip
     assert r.returncode == 2, r.stderr
     assert f"{m}: hosts.robot.listen[0]" in r.stderr and "not a tcp/ or tls/ endpoint" in r.stderr, r.stderr
+
+
+def test_certs_and_configs_from_a_manifest_give_each_host_a_router_linked_as_the_manifest_links_them(
+    tmp_path: Path,
+) -> None:
+    """`deploy certs --deployment` then `deploy secure`: each router's certificate is valid where the
+    manifest has it listen; the workstation's router links to the robot's with its own password."""
+    import json
+    import subprocess
+    import sys
+
+    from cryptography import x509
+
+    def subsume(*args: str) -> None:
+        r = subprocess.run([sys.executable, "-m", "subsume", *args], capture_output=True, text=True, timeout=60)
+        assert r.returncode == 0, r.stderr
+
+    tls, out = tmp_path / "tls", tmp_path / "secure"
+    subsume("deploy", "certs", str(tls), "--deployment", str(MANIFEST))
+    subsume("deploy", "secure", str(MANIFEST), "--certs", str(tls), "-o", str(out))
+    cert = x509.load_pem_x509_certificate((tls / "router-robot-cert.pem").read_bytes())
+    sans = {
+        str(a)
+        for a in cert.extensions.get_extension_for_class(x509.SubjectAlternativeName).value.get_values_for_type(
+            x509.IPAddress
+        )
+    }
+    assert {"10.77.0.1", "127.0.0.1"} <= sans
+    users = dict(line.split(":", 1) for line in (tls / "users.txt").read_text().splitlines())
+    off = json.loads((out / "router-offboard.json5").read_text())
+    assert off["connect"]["endpoints"] == ["tls/10.77.0.1:7447"]
+    assert off["transport"]["auth"]["usrpwd"]["user"] == "router-offboard"
+    assert off["transport"]["auth"]["usrpwd"]["password"] == users["router-offboard"]
+    rob = json.loads((out / "router-robot.json5").read_text())
+    assert "connect" not in rob and rob["listen"]["endpoints"] == ["tls/10.77.0.1:7447", "tls/127.0.0.1:7447"]
+    link = next(s for s in rob["access_control"]["subjects"] if s["id"] == "router-offboard")
+    assert link == {"id": "router-offboard", "cert_common_names": ["router-offboard"]}
+    assert {s["id"] for s in rob["access_control"]["subjects"]} == {"robot", "operator", "observer", "router-offboard"}
+    assert json.loads((out / "offboard.json5").read_text())["connect"]["endpoints"] == ["tls/127.0.0.1:7447"]
