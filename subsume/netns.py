@@ -110,9 +110,11 @@ class TwoHosts:
         self.procs.append(p)
         return p
 
-    def run(self, host: Host, argv: Sequence[str], timeout: float = 30.0) -> subprocess.CompletedProcess[str]:
+    def run(
+        self, host: Host, argv: Sequence[str], timeout: float = 30.0, env: dict[str, str] | None = None
+    ) -> subprocess.CompletedProcess[str]:
         """Run a command in ``host``'s namespace to its end (e.g. ``subsume ps``)."""
-        env = {**os.environ, **self.env, "SUBSUME_HOST": host.machine}
+        env = {**os.environ, **self.env, "SUBSUME_HOST": host.machine, **(env or {})}
         return subprocess.run(
             ["ip", "netns", "exec", host.ns, *argv],
             env=env,
@@ -122,8 +124,10 @@ class TwoHosts:
             check=False,
         )
 
-    def subsume(self, host: Host, *args: str, timeout: float = 30.0) -> subprocess.CompletedProcess[str]:
-        return self.run(host, [sys.executable, "-m", "subsume", *args], timeout)
+    def subsume(
+        self, host: Host, *args: str, timeout: float = 30.0, env: dict[str, str] | None = None
+    ) -> subprocess.CompletedProcess[str]:
+        return self.run(host, [sys.executable, "-m", "subsume", *args], timeout, env)
 
     @staticmethod
     def stop(p: subprocess.Popen[bytes], timeout: float = 15.0) -> int | None:

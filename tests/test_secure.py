@@ -357,3 +357,48 @@ def test_certs_and_configs_from_a_manifest_give_each_host_a_router_linked_as_the
     assert link == {"id": "router-offboard", "cert_common_names": ["router-offboard"]}
     assert {s["id"] for s in rob["access_control"]["subjects"]} == {"robot", "operator", "observer", "router-offboard"}
     assert json.loads((out / "offboard.json5").read_text())["connect"]["endpoints"] == ["tls/127.0.0.1:7447"]
+
+
+def test_a_secure_host_starts_its_own_router_and_records_every_key_as_the_observer(
+    procs: Procs, tmp_path: Path
+) -> None:
+    """`up --deployment` on a host with `router_config` starts that secure router first and its
+    processes as its clients; `--record` needs the observer's config (a host's own role hears only
+    what its processes read) and then keeps every module's outputs and journal."""
+    import signal
+
+    from subsume import record
+
+    port = free_port()
+    plain, tls, sec = tmp_path / "m.toml", tmp_path / "tls", tmp_path / "sec"
+    plain.write_text(f'system = "explore"\n[hosts.robot]\nrouter = true\nlisten = ["tcp/127.0.0.1:{port}"]\n')
+    for args in (
+        ("deploy", "certs", str(tls), "--deployment", str(plain)),
+        ("deploy", "secure", str(plain), "--certs", str(tls), "-o", str(sec), "--port", str(port)),
+    ):
+        r = procs.run(*args)
+        assert r.returncode == 0, r.stderr
+    manifest = tmp_path / "secure.toml"
+    manifest.write_text(
+        f'system = "explore"\n[hosts.robot]\nrouter_config = "{sec / "router-robot.json5"}"\n'
+        f'zenoh_config = "{sec / "robot.json5"}"\n'
+    )
+    run = tmp_path / "run.mcap"
+    env = {"SUBSUME_ZENOH_CONNECT": ""}  # the manifest says how this host joins
+    up = ["up", "explore", "--deployment", str(manifest), "--host", "robot", "--record", str(run)]
+    r = procs.run(*up, env=env)
+    assert r.returncode == 2 and "--record-config" in r.stderr and "observer" in r.stderr, r.stderr
+    p = procs.start(*up, "--record-config", str(sec / "observer.json5"), "--speed", "2", env=env)
+    wait_listening(port)
+    observer = Bus.open(BusSettings(config_file=str(sec / "observer.json5")))
+    heard = threading.Event()
+    observer.subscribe(keys.journal(R, "pathplan"), lambda _k, _p: heard.set())
+    try:
+        assert heard.wait(90), "level 2 never stepped over the secure router"
+    finally:
+        observer.close()
+        p.send_signal(signal.SIGINT)
+        p.wait(60)
+    ks = {m["key"] for m in record.read(run)[0]}
+    for k in (keys.out(R, "pathplan", "attract"), keys.out(R, "robot", "sonar"), keys.journal(R, "feelforce")):
+        assert k in ks, sorted(ks)

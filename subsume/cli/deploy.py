@@ -137,6 +137,9 @@ def try_two_hosts(
     ] = "explore",
     outage: Annotated[float, typer.Option("--outage", help="How long the link stays cut [s].")] = 10.0,
     out: Annotated[str, typer.Option("--out", "-o", help="Logs, the recording and the plot go here.")] = "two-hosts",
+    secure: Annotated[
+        bool, typer.Option("--secure", help="Secured: certificates, a secure router per host, the compiled rules.")
+    ] = False,
 ) -> None:
     """Two hosts in network namespaces on this machine (root): the robot runs the adapter and the lower
     layers, a workstation the top layer; the link is cut and healed. Prints what the robot's side sees
@@ -151,20 +154,24 @@ def try_two_hosts(
     except NetnsUnavailable as err:
         typer.echo(f"cannot make two hosts here: {err}", err=True)
         raise typer.Exit(1) from None
-    d = partition.Deployed(net, Path(out), system)
+    d = partition.Deployed(net, Path(out), system, secure=secure)
+
+    def on_robot(*args: str) -> str:
+        return net.subsume(net.robot, *args, env=d.watch_env).stdout  # secure: as the observer
+
     try:
         typer.echo(f"hosts: {net.robot.ns} ({net.robot.ip}), {net.offboard.ns} ({net.offboard.ip}); logs in {out}/")
         d.start()
         typer.echo(f"both hosts up: robot {', '.join(d.robot_procs)}; offboard {', '.join(d.off_procs)}")
         time.sleep(10.0)  # let the robot drive a while under both hosts' layers: a demonstration, not a sync
-        typer.echo(net.subsume(net.robot, "ps").stdout)
+        typer.echo(on_robot("ps"))
         cut = d.mark("cut")
         net.cut()
         typer.echo("link cut; `subsume ps` on the robot half a second later:")
         time.sleep(0.5)
-        typer.echo(net.subsume(net.robot, "ps").stdout)
+        typer.echo(on_robot("ps"))
         time.sleep(max(0.0, outage - (time.monotonic() - cut)))
-        typer.echo(net.subsume(net.robot, "wires").stdout)
+        typer.echo(on_robot("wires"))
         heal = d.mark("heal")
         net.heal()
         typer.echo("link healed")

@@ -118,6 +118,7 @@ class Options:
     realtime: bool = True  # False: every process at normal priority (subsume.realtime)
     deployment: str | None = None  # a manifest (subsume.deployment): then hosts names its one host
     record: str | None = None  # an MCAP file: a recorder process keeps the whole run, from before the modules start
+    record_config: str | None = None  # the Zenoh config the recorder joins with (secure: the observer's)
 
 
 class Stack:
@@ -146,6 +147,13 @@ class Stack:
         if dep is not None and not configured:
             me = dep.hosts[hosts[0]]
             if me.router_config:  # a secure router of its own; its processes its clients
+                if opts.record and not opts.record_config:
+                    raise ConfigError(
+                        "in a secure deployment a host's processes hear only what they read; the recorder "
+                        "hears every key as the observer: pass --record-config with the observer's config "
+                        "(`subsume deploy secure` writes observer.json5)",
+                        entry="--record-config",
+                    )
                 self.router_args = ["--zenoh-config", me.router_config]
                 self.settings = dep.settings(me.name)
                 self.router_at = _local_endpoint(self.settings.config_file, dep.file, me.name)
@@ -282,7 +290,7 @@ class Stack:
                 self.opts.world,
                 "--seed",
                 str(self.opts.seed),
-                *self._recorder_mode(),
+                *(["--zenoh-config", self.opts.record_config] if self.opts.record_config else self._recorder_mode()),
             ],
         )
         deadline = time.monotonic() + timeout
@@ -474,6 +482,13 @@ def up(
     ] = None,
     realtime_: Realtime = True,
     record: RecordOpt = None,
+    record_config: Annotated[
+        str | None,
+        typer.Option(
+            "--record-config",
+            help="The Zenoh config the recorder joins with (secure: the observer's, which hears every key).",
+        ),
+    ] = None,
     robot: Robot = "robot",
     zenoh_config: ZenohConfig = None,
     mode: Mode = None,
@@ -494,7 +509,7 @@ def up(
     opts.hw_config, opts.hw_args = hw_config, hw_args(port_, can_interface, channel, hw)
     opts.realtime = realtime_
     opts.deployment = deployment_
-    opts.record = record
+    opts.record, opts.record_config = record, record_config
     below = wiring.below_file(system) if attach else None
     stack = Stack(opts, settings(zenoh_config, mode, connect, listen))
     stop = threading.Event()
