@@ -90,6 +90,48 @@ def bus_with_router(mode: str = "peer") -> Iterator[tuple[Children, object, str]
         kids.close()
 
 
+class Answers:
+    """Per kind of path, the time from a frame sent to the first answer it causes. A frame still
+    unanswered when its slot ends is not timed: it shows as a frame answered fewer."""
+
+    def __init__(self, kinds: Sequence[str]) -> None:
+        self.lock = threading.Lock()
+        self.sent: dict[str, float] = {}
+        self.lat: dict[str, list[float]] = {k: [] for k in kinds}
+
+    def send(self, kind: str, put: Callable[[str, bytes], None], key: str, payload: bytes) -> None:
+        with self.lock:
+            self.sent[kind] = time.perf_counter()
+        put(key, payload)
+
+    def arrived(self, kind: str) -> None:
+        t = time.perf_counter()
+        with self.lock:
+            t0 = self.sent.pop(kind, None)
+            if t0 is not None:
+                self.lat[kind].append(t - t0)
+
+    def expire(self, kind: str) -> None:
+        with self.lock:
+            self.sent.pop(kind, None)
+
+    def clear(self) -> None:
+        with self.lock:
+            for v in self.lat.values():
+                v.clear()
+
+
+def reflex_frames() -> tuple[Any, Any]:
+    """A still robot's odometry and a sonar frame with something 0.2 m ahead: RUNAWAY fires on each."""
+    import math
+
+    from subsume.bus.messages import Odometry, Sonar
+
+    ranges = [3.0] * 12
+    ranges[0] = ranges[11] = 0.2
+    return Odometry(0, 0, 0, 0, 0, 0), Sonar(tuple(ranges), 6.0, math.radians(15))
+
+
 class Recorder:
     """Items stamped with the time they came, added from another thread (Zenoh's, an emulated device's);
     the bench awaits the first that matches."""

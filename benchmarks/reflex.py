@@ -18,19 +18,17 @@ as such, not timed.
 from __future__ import annotations
 
 import argparse
-import math
 import os
 import sys
-import threading
 import time
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
-from benchmarks.common import RESULTS, bus_with_router, histogram, line, wait_tokens
+from benchmarks.common import RESULTS, Answers, bus_with_router, histogram, line, reflex_frames, wait_tokens
 from subsume import realtime, wiring
 from subsume.bus import keys
-from subsume.bus.messages import Header, Odometry, Sonar, encode
+from subsume.bus.messages import Header, encode
 
 SYSTEM = "explore"
 
@@ -58,42 +56,25 @@ def main() -> None:
         wait_tokens(bus, keys.alive("robot"), len(modules) + 1)
         time.sleep(1.0)  # warm-up: peer links form
 
-        lock = threading.Lock()
-        sent: dict[str, float] = {}
-        lat: dict[str, list[float]] = {"reflex": [], "raw": []}
-
-        def arrived(kind: str) -> None:
-            t = time.perf_counter()
-            with lock:
-                t0 = sent.pop(kind, None)
-                if t0 is not None:
-                    lat[kind].append(t - t0)
-
+        a = Answers(["reflex", "raw"])
         for motors in system.routes(wiring.ROBOT).values():  # a turn or a drive, whichever comes first
-            bus.subscribe(motors, lambda _k, _p: arrived("reflex"))
-        bus.subscribe(raw[-1], lambda _k, _p: arrived("raw"))
-        bus.put(keys.out("robot", "robot", "odometry"), encode(Odometry(0, 0, 0, 0, 0, 0), Header("robot", 0, 0.0, 1)))
-        ranges = [3.0] * 12
-        ranges[0] = ranges[11] = 0.2  # something close in front: RUNAWAY fires on every frame
-        frame = Sonar(tuple(ranges), 6.0, math.radians(15))
+            bus.subscribe(motors, lambda _k, _p: a.arrived("reflex"))
+        bus.subscribe(raw[-1], lambda _k, _p: a.arrived("raw"))
+        odometry, frame = reflex_frames()
+        bus.put(keys.out("robot", "robot", "odometry"), encode(odometry, Header("robot", 0, 0.0, 1)))
         t_next = time.perf_counter()
         for k in range(args.frames + 40):
             payload = encode(frame, Header("robot", k, time.time(), 1))
-            with lock:
-                sent["reflex"] = time.perf_counter()
-            bus.put(keys.out("robot", "robot", "sonar"), payload)
+            a.send("reflex", bus.put, keys.out("robot", "robot", "sonar"), payload)
             time.sleep(0.025)  # half a frame later, the raw chain gets the same payload
-            with lock:
-                sent.pop("reflex", None)  # a frame whose reflex did not answer in 25 ms is not counted
-                sent["raw"] = time.perf_counter()
-            bus.put(raw[0], payload)
+            a.expire("reflex")
+            a.send("raw", bus.put, raw[0], payload)
             t_next += 0.05
             time.sleep(max(0.0, t_next - time.perf_counter()))
-            with lock:
-                sent.pop("raw", None)
+            a.expire("raw")
             if k == 39:
-                lat["reflex"].clear()
-                lat["raw"].clear()  # the first 2 s are warm-up
+                a.clear()  # the first 2 s are warm-up
+    lat = a.lat
     print(f"priority of level 0, the mediator, the robot and the raw relays: {sched}")
     print(line(f"raw zenoh, 5 hops, 20 Hz, beside {len(modules) + 1} processes", lat["raw"]))
     print(line("reflex: sonar -> motor command, 5 hops", lat["reflex"], lat["raw"]))

@@ -20,7 +20,7 @@ from pathlib import Path
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
 from benchmarks.bus import HOPS, Probe, chain_system, run_blocks
-from benchmarks.common import RESULTS, Children, free_port, histogram, line, wait_tokens
+from benchmarks.common import RESULTS, Answers, Children, free_port, histogram, line, reflex_frames, wait_tokens
 from subsume import acl, certs, secure, wiring
 from subsume.bus import keys
 from subsume.bus.config import BusSettings
@@ -101,10 +101,7 @@ REFLEX_SYSTEM = "wander"
 
 def reflex(args: argparse.Namespace) -> None:
     """The sonar-to-motor reflex, secure against peers, frames alternating 25 ms apart at 20 Hz."""
-    import math
-    import threading
-
-    from subsume.bus.messages import Header, Odometry, Sonar, encode
+    from subsume.bus.messages import Header, encode
 
     modules = [m for m in wiring.load(REFLEX_SYSTEM).modules if m != wiring.ROBOT]
     with tempfile.TemporaryDirectory() as tmp:
@@ -131,47 +128,28 @@ def reflex(args: argparse.Namespace) -> None:
             for b in buses.values():
                 wait_tokens(b, keys.alive("robot"), len(modules) + 1)
             time.sleep(1.0)  # warm-up: peer links form
-            lock = threading.Lock()
-            sent: dict[str, float] = {}
-            lat: dict[str, list[float]] = {k: [] for k in buses}
-
-            def arrived(kind: str) -> None:
-                t = time.perf_counter()
-                with lock:
-                    t0 = sent.pop(kind, None)
-                    if t0 is not None:
-                        lat[kind].append(t - t0)
-
+            a = Answers(list(buses))
+            odometry, frame = reflex_frames()
             for kind, b in buses.items():
                 for motors in wiring.load(REFLEX_SYSTEM).routes(wiring.ROBOT).values():  # turn or drive: first counts
-                    b.subscribe(motors, lambda _k, _p, kind=kind: arrived(kind))
-                b.put(
-                    keys.out("robot", "robot", "odometry"),
-                    encode(Odometry(0, 0, 0, 0, 0, 0), Header("robot", 0, 0.0, 1)),
-                )
-            ranges = [3.0] * 12
-            ranges[0] = ranges[11] = 0.2  # something close in front: RUNAWAY fires on every frame
-            frame = Sonar(tuple(ranges), 6.0, math.radians(15))
+                    b.subscribe(motors, lambda _k, _p, kind=kind: a.arrived(kind))
+                b.put(keys.out("robot", "robot", "odometry"), encode(odometry, Header("robot", 0, 0.0, 1)))
             t_next = time.perf_counter()
             for k in range(args.frames + 40):
                 payload = encode(frame, Header("robot", k, time.time(), 1))
                 for kind, b in buses.items():
-                    with lock:
-                        sent[kind] = time.perf_counter()
-                    b.put(keys.out("robot", "robot", "sonar"), payload)
+                    a.send(kind, b.put, keys.out("robot", "robot", "sonar"), payload)
                     t_next += 0.025
-                    time.sleep(max(0.0, t_next - time.perf_counter()))  # an unanswered frame is not counted
-                    with lock:
-                        sent.pop(kind, None)
+                    time.sleep(max(0.0, t_next - time.perf_counter()))  # an unanswered frame is not timed
+                    a.expire(kind)
                 if k == 39:
-                    for v in lat.values():
-                        v.clear()  # the first 2 s are warm-up
+                    a.clear()  # the first 2 s are warm-up
         finally:
             for b in buses.values():
                 b.close()
             for kids in stacks.values():
                 kids.close()
-    n = len(modules) + 1
+    n, lat = len(modules) + 1, a.lat
     print(line(f"reflex, default peers ({n} processes), 20 Hz", lat["peers"]))
     print(line("reflex, secure: clients of the mTLS router", lat["secure"], lat["peers"]))
     answered = ", ".join(f"{k} {len(v)}/{args.frames}" for k, v in lat.items())
