@@ -11,19 +11,23 @@ a contact sheet of the worst runs are written from all runs kept.
 
 from __future__ import annotations
 
+import contextlib
 import csv
 import json
 import math
 import os
+import signal
 import subprocess
 import sys
 import tempfile
+import threading
 from collections.abc import Callable, Iterable
 from concurrent.futures import ProcessPoolExecutor, as_completed
 from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Any
 
+from .signals import StopSignals
 from .sim import gen
 from .sim import world as worlds
 
@@ -112,12 +116,42 @@ def run_processes(job: Job) -> tuple[dict[str, Any], dict[str, Any]]:
             str(track_path),
         ]
         env = {k: v for k, v in os.environ.items() if not k.startswith("SUBSUME_ZENOH")}
-        r = subprocess.run(
-            cmd, env=env, capture_output=True, text=True, timeout=job.duration / job.speed * 3 + 120, check=False
+        p = subprocess.Popen(
+            cmd, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True, start_new_session=True
         )
-        if r.returncode != 0 or not rep_path.is_file():
-            raise RuntimeError(f"sim run failed (exit {r.returncode}): {r.stderr.strip()[-600:]}")
+        _running.add(p)
+        try:
+            _, err = p.communicate(timeout=job.duration / job.speed * 3 + 120)
+        except subprocess.TimeoutExpired:
+            _stop(p)
+            raise RuntimeError(f"sim run took over {job.duration / job.speed * 3 + 120:.0f} s: stopped") from None
+        finally:
+            _running.discard(p)
+        if p.returncode != 0 or not rep_path.is_file():
+            raise RuntimeError(f"sim run failed (exit {p.returncode}): {err.strip()[-600:]}")
         return json.loads(rep_path.read_text()), json.loads(track_path.read_text())
+
+
+_running: set[subprocess.Popen[str]] = set()  # the process runs under way (one, as the bench runs them)
+_stopping = threading.Event()  # a stop signal came: no run is kept or started after it
+
+
+def _stop(p: subprocess.Popen[str], grace: float = 30.0) -> None:
+    """SIGINT first (``sim run`` takes its processes down in order), then SIGKILL."""
+    for sig in (signal.SIGINT, signal.SIGKILL):
+        with contextlib.suppress(ProcessLookupError):
+            os.killpg(p.pid, sig)
+        try:
+            p.wait(grace)
+            return
+        except subprocess.TimeoutExpired:
+            continue
+
+
+def _stop_all() -> None:
+    _stopping.set()
+    for p in list(_running):
+        _stop(p)
 
 
 def run_job(job: Job) -> dict[str, Any]:
@@ -185,15 +219,34 @@ def bench(
             if on_done:
                 on_done(row)
 
-        if workers <= 1 or len(todo) <= 1:
-            for j in todo:
-                keep(run_job(j))
-        else:
-            with ProcessPoolExecutor(max_workers=workers) as pool:
-                futures = [pool.submit(run_job, j) for j in todo]
-                for fut in as_completed(futures):
-                    keep(fut.result())
+        signals = StopSignals(_stop_all)
+        try:
+            if workers <= 1 or len(todo) <= 1:
+                for j in todo:
+                    row = run_job(j)
+                    if _stopping.is_set():
+                        break  # the run was cut short by the stop: not kept, done again on resume
+                    keep(row)
+            else:
+                with ProcessPoolExecutor(max_workers=workers) as pool:
+                    futures = [pool.submit(run_job, j) for j in todo]
+                    for fut in as_completed(futures):
+                        if _stopping.is_set():
+                            pool.shutdown(wait=False, cancel_futures=True)
+                            break
+                        keep(fut.result())
+        finally:
+            signals.restore()
+    if _stopping.is_set():
+        raise Stopped(len(rows), len(jobs))
     return [rows[j.key] for j in jobs if j.key in rows]
+
+
+class Stopped(Exception):
+    """The bench was told to stop; what was kept stays in runs.jsonl and the same command resumes."""
+
+    def __init__(self, kept: int, total: int) -> None:
+        super().__init__(f"stopped: {kept} of {total} runs kept; the same command resumes")
 
 
 def kinds_of(row: dict[str, Any]) -> dict[str, int]:

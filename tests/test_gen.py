@@ -124,3 +124,37 @@ def test_a_small_robustness_bench_has_no_static_collision_and_no_long_stall(proc
     before = (tmp_path / "runs.jsonl").read_text()
     r = procs.run(*args, timeout=120)
     assert r.returncode == 0 and (tmp_path / "runs.jsonl").read_text() == before, "resumed: nothing ran twice"
+
+
+def test_a_process_bench_told_to_stop_takes_its_run_down_and_keeps_nothing_half_done(
+    procs: Procs, tmp_path: Path
+) -> None:
+    """SIGTERM to `sim bench` while a run's processes are up: every one of them goes (the leak check
+    of every test sees to it), no row is kept for the cut run, and the exit says how to resume."""
+    import signal
+    import time
+
+    from conftest import tagged_pids
+
+    p = procs.start(
+        "sim", "bench", "--systems", "wander", "--worlds", "1", "--duration", "300", "-o", str(tmp_path), capture=True
+    )
+
+    def modules_up() -> bool:
+        for pid in tagged_pids():
+            try:
+                if b"node" in Path(f"/proc/{pid}/cmdline").read_bytes():
+                    return True
+            except OSError:
+                continue  # gone meanwhile
+        return False
+
+    deadline = time.monotonic() + 60
+    while not modules_up():
+        assert time.monotonic() < deadline and p.poll() is None, "the bench's run never started its modules"
+        time.sleep(0.1)  # polling /proc for the run's processes: nothing to await
+    p.send_signal(signal.SIGTERM)
+    _, err = p.communicate(timeout=60)
+    assert p.returncode == 130 and b"0 of 1 runs kept" in err and b"resumes" in err, err
+    log = tmp_path / "runs.jsonl"
+    assert not log.exists() or log.read_text() == ""

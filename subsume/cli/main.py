@@ -180,8 +180,12 @@ def sim_bench(
     made = robustness.make_worlds(root, n_worlds, seed, kind_list)
     todo = [robustness.Job(s, path, kind, wseed, duration, mode, speed) for path, kind, wseed in made for s in names]
     typer.echo(f"{len(todo)} runs ({mode}, {workers} at once, {duration:g} sim-s each) into {root}/")
-    with typer.progressbar(length=len(todo), label="runs") as bar:
-        rows = robustness.bench(todo, root, workers, on_done=lambda _row: bar.update(1))
+    try:
+        with typer.progressbar(length=len(todo), label="runs") as bar:
+            rows = robustness.bench(todo, root, workers, on_done=lambda _row: bar.update(1))
+    except robustness.Stopped as stop:
+        typer.echo(str(stop), err=True)
+        raise typer.Exit(130) from None
     summary = robustness.write(rows, root, worst)
     typer.echo(robustness.format_summary(summary))
     typer.echo(f"table: {root}/runs.csv  summary: {root}/summary.json  worst runs: {root}/worst.png")
