@@ -4,11 +4,17 @@ the module sums them into one composite force vector (Brooks 1986, level 0).
 An echo that comes closer than the robot's own motion brings it is something moving towards it: it
 is felt where it will be ``lookahead`` seconds from now, so that RUNAWAY (and AVOID, which adds this
 force to its goal) get the robot out of its way before it is close, not after. While the robot stands
-(nearly) still, every echo is judged. While it moves, only the sonars along its path (the pair either
-side of the end it drives towards, or away from): along a ray in the direction of motion any still
-surface's range shrinks at exactly the robot's speed, whatever its shape, so anything closing faster
-is coming; across the path how a range changes depends on the surface (driving along a wall leaves
-the ranges to it unchanged, unlike a post's), and the robot's motion cannot be taken out of it.
+(nearly) still, every echo is judged. While it moves:
+
+- the sonars it drives towards: along the path a still surface closes at the robot's own speed,
+  whatever its shape; that is taken out, and anything closing faster is coming;
+- the sonars it drives away from: a still surface never closes on them (a wall alongside keeps its
+  range, a post falls behind); anything that closes at all is catching up, at that closing speed;
+- the sonars square to the path, on echoes within a metre: driving by, a wall alongside keeps its
+  range and a post's changes by a quarter of the robot's speed at most; a mover from the side closes
+  at its own speed (farther, a wall met at a grazing angle closes fast on these beams);
+- not the oblique ones (45° off the path): there the change of a still surface's range depends on
+  the angle of the surface, and the robot's motion cannot be taken out of it.
 """
 
 from __future__ import annotations
@@ -35,7 +41,9 @@ class Feelforce(Module):
         still: float = 0.03  # the robot moved less than this over the window [m]: it stood still
         jump: float = 1.2  # faster than this is the beam finding another surface, not motion [m/s]
         near: float = 2.5  # only echoes nearer than this [m] are judged
-        axis: float = 0.9  # while moving, only sonars this aligned with the path (cosine of the angle) are judged
+        axis: float = 0.9  # while moving, sonars this aligned with the path (|cosine of the angle|) are judged
+        across: float = 0.3  # and those this square to it (a mover from the side); the oblique ones are not
+        across_near: float = 1.0  # square to the path, only echoes nearer than this [m]
 
     def reset(self) -> None:
         super().reset()
@@ -60,9 +68,12 @@ class Feelforce(Module):
             if d >= min(self.p.near, ring.max_range) or d0 >= ring.max_range:
                 continue
             a = ring.angle0 + i * 2 * math.pi / n
-            if moving and abs(math.cos(a)) < self.p.axis:
-                continue  # across the path: its own motion changes the range by an unknown amount
-            c = (d0 - d - (moved * math.cos(a) if moving else 0.0)) / dt
+            if moving and self.p.across < abs(math.cos(a)) < self.p.axis:
+                continue  # oblique to the path: its own motion changes the range by an unknown amount
+            if moving and abs(math.cos(a)) <= self.p.across and d >= self.p.across_near:
+                continue  # square to the path, far: a wall met at a grazing angle closes fast there
+            towards = moved * math.cos(a)  # how much nearer its own motion brought a point on this beam
+            c = (d0 - d - (towards if moving and towards > 0 else 0.0)) / dt
             if self.p.approach < c < self.p.jump:
                 out[i] = c
         return out

@@ -361,14 +361,17 @@ def test_feelforce_feels_an_approaching_echo_where_it_will_be_but_not_its_own_mo
     assert came[0] == pytest.approx(plain[0]), "judged only over a window"
     assert came[-1] > 1.5 * plain[-1] and still.m.state == "approached"
 
-    def drive_at(sonar: str, closing: float) -> str:
+    def drive_at(sonar: str, closing: float, start: float = 1.5) -> str:
         ff = Script(load_node("feelforce")(lookahead=1.5))
         for k in range(11):  # the robot drives at 0.3 m/s; the echo's range shrinks at ``closing``
             t = k * 0.05
-            ff.step(t, sonar=ring(**{sonar: 1.5 - closing * t}), odometry=odo(x=0.3 * t, s=0.3 * t))
+            ff.step(t, sonar=ring(**{sonar: start - closing * t}), odometry=odo(x=0.3 * t, s=0.3 * t))
         return ff.m.state
 
     # moving, with something coming head-on: along the path the robot's own share is taken out
     assert drive_at("s0", 0.6) == "approached" and drive_at("s0", 0.3 * math.cos(A0)) == "feeling"
-    assert drive_at("s6", 0.3) == "approached"  # something catching up from behind the robot
-    assert drive_at("s3", 0.6) == "feeling"  # across the path a range's change is the surface's shape
+    # behind: a wall alongside keeps its range (no approach), what closes at all is catching up
+    assert drive_at("s6", 0.0) == "feeling" and drive_at("s6", 0.3) == "approached"
+    # square to the path (s3, 105°): a mover from the side within a metre; farther, or oblique, not judged
+    assert drive_at("s3", 0.3, start=0.9) == "approached" and drive_at("s3", 0.0, start=0.9) == "feeling"
+    assert drive_at("s3", 0.6) == "feeling" and drive_at("s1", 0.6, start=0.9) == "feeling"
