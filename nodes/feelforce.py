@@ -12,7 +12,9 @@ force to its goal) get the robot out of its way before it is close, not after. W
   range, a post falls behind); anything that closes at all is catching up, at that closing speed;
 - the sonars square to the path, on echoes within a metre: driving by, a wall alongside keeps its
   range and a post's changes by a quarter of the robot's speed at most; a mover from the side closes
-  at its own speed (farther, a wall met at a grazing angle closes fast on these beams);
+  at its own speed. Farther, a wall met at a grazing angle closes fast on these beams; and one the
+  robot steers towards closes at its speed times the sine of the angle, so only what closes faster
+  than ``across_approach`` counts (a robot bending in to hold a wall swayed on its own echo);
 - not the oblique ones (45° off the path): there the change of a still surface's range depends on
   the angle of the surface, and the robot's motion cannot be taken out of it.
 """
@@ -44,6 +46,7 @@ class Feelforce(Module):
         axis: float = 0.9  # while moving, sonars this aligned with the path (|cosine of the angle|) are judged
         across: float = 0.3  # and those this square to it (a mover from the side); the oblique ones are not
         across_near: float = 1.0  # square to the path, only echoes nearer than this [m]
+        across_approach: float = 0.2  # closing faster than this [m/s]: steering towards a wall closes slower
 
     def reset(self) -> None:
         super().reset()
@@ -70,11 +73,12 @@ class Feelforce(Module):
             a = ring.angle0 + i * 2 * math.pi / n
             if moving and self.p.across < abs(math.cos(a)) < self.p.axis:
                 continue  # oblique to the path: its own motion changes the range by an unknown amount
-            if moving and abs(math.cos(a)) <= self.p.across and d >= self.p.across_near:
+            square = moving and abs(math.cos(a)) <= self.p.across
+            if square and d >= self.p.across_near:
                 continue  # square to the path, far: a wall met at a grazing angle closes fast there
             towards = moved * math.cos(a)  # how much nearer its own motion brought a point on this beam
             c = (d0 - d - (towards if moving and towards > 0 else 0.0)) / dt
-            if self.p.approach < c < self.p.jump:
+            if (self.p.across_approach if square else self.p.approach) < c < self.p.jump:
                 out[i] = c
         return out
 

@@ -374,4 +374,5 @@ def test_feelforce_feels_an_approaching_echo_where_it_will_be_but_not_its_own_mo
     assert drive_at("s6", 0.0) == "feeling" and drive_at("s6", 0.3) == "approached"
     # square to the path (s3, 105°): a mover from the side within a metre; farther, or oblique, not judged
     assert drive_at("s3", 0.3, start=0.9) == "approached" and drive_at("s3", 0.0, start=0.9) == "feeling"
+    assert drive_at("s3", 0.15, start=0.9) == "feeling"  # steering towards a wall at 25°: not something coming
     assert drive_at("s3", 0.6) == "feeling" and drive_at("s1", 0.6, start=0.9) == "feeling"
