@@ -139,6 +139,8 @@ def connect_endpoints(config_file: str) -> list[str]:
 
 #: How soon a router re-links to another host's router after a cut: first retry, longest wait [ms]
 RELINK_MS = (100, 500)
+#: Zenoh's ``connect.retry`` for that
+RELINK_RETRY = {"period_init_ms": RELINK_MS[0], "period_max_ms": RELINK_MS[1], "period_increase_factor": 2.0}
 
 
 def router_config(listen: Sequence[str], config_file: str | None = None, connect: Sequence[str] = ()) -> zenoh.Config:
@@ -155,8 +157,7 @@ def router_config(listen: Sequence[str], config_file: str | None = None, connect
             _insert(cfg, "connect/endpoints", list(connect))
             _insert(cfg, "connect/exit_on_failure", False)
             _insert(cfg, "connect/timeout_ms", -1)
-            retry = {"period_init_ms": RELINK_MS[0], "period_max_ms": RELINK_MS[1], "period_increase_factor": 2.0}
-            _insert(cfg, "connect/retry", retry)
+            _insert(cfg, "connect/retry", RELINK_RETRY)
         if not config_file:
             _insert(cfg, "scouting/multicast/enabled", False)
             _insert(cfg, "transport/link/tx/lease", LEASE_MS)

@@ -14,7 +14,7 @@ import json
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
-from .bus.config import LEASE_MS, RELINK_MS
+from .bus.config import LEASE_MS, RELINK_RETRY
 from .errors import ConfigError
 
 if TYPE_CHECKING:
@@ -56,8 +56,7 @@ def router_config(
         "access_control": acl,
     }
     if connect:
-        retry = {"period_init_ms": RELINK_MS[0], "period_max_ms": RELINK_MS[1], "period_increase_factor": 2.0}
-        cfg["connect"] = {"endpoints": connect, "exit_on_failure": False, "timeout_ms": -1, "retry": retry}
+        cfg["connect"] = {"endpoints": connect, "exit_on_failure": False, "timeout_ms": -1, "retry": RELINK_RETRY}
         cfg["transport"]["link"]["tls"] |= {"connect_private_key": str(key), "connect_certificate": str(cert)}
         if user is None or password is None:
             raise ValueError("a router that links to another says who it is: user and password")
