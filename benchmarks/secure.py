@@ -12,9 +12,11 @@
 from __future__ import annotations
 
 import argparse
+import contextlib
 import sys
 import tempfile
 import time
+from collections.abc import Iterator
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
@@ -37,11 +39,15 @@ def main() -> None:
     reflex(args)
 
 
-def secure_bus(d: Path, system: Path | str) -> tuple[Path, dict[str, Path], str]:
-    """A secure router config for ``system`` (one host), the robot's and the observer's client configs."""
+@contextlib.contextmanager
+def side_by_side(d: Path, system: Path | str) -> Iterator[tuple[dict[str, Children], dict[str, Path], str]]:
+    """Two buses for ``system`` (one host): a secure router with its rules, whose children are clients
+    as the robot's host, and a plain router whose children are peers. Yields the two Children
+    factories ("secure", "peers"), the robot's and the observer's client configs, and the plain
+    endpoint; stops every child at the end."""
     gs = acl.grants(wiring.load(str(system)))
     m = certs.make(d, list(gs), ["127.0.0.1"])
-    sep = f"tls/127.0.0.1:{free_port()}"
+    sep, pep = f"tls/127.0.0.1:{free_port()}", f"tcp/127.0.0.1:{free_port()}"
     rc = secure.write(
         d / "router.json5",
         secure.router_config([sep], m["ca"], m["router"].key, m["router"].cert, m["users"], acl.access_control(gs)),
@@ -52,23 +58,27 @@ def secure_bus(d: Path, system: Path | str) -> tuple[Path, dict[str, Path], str]
         conf[role] = secure.write(
             d / f"{role}.json5", secure.client_config([sep], m["ca"], mat.key, mat.cert, role, m["passwords"][role])
         )
-    return rc, conf, sep
+    stacks = {
+        "secure": Children({"SUBSUME_ZENOH_CONFIG": str(conf["robot"])}),
+        "peers": Children({"SUBSUME_ZENOH_CONNECT": pep, "SUBSUME_ZENOH_MODE": "peer"}),
+    }
+    try:
+        stacks["secure"].subsume("router", "--zenoh-config", str(rc))
+        stacks["peers"].subsume("router", "--listen", pep)
+        time.sleep(1.0)  # both routers listening (a failed start shows as no tokens below)
+        yield stacks, conf, pep
+    finally:
+        for kids in stacks.values():
+            kids.close()
 
 
 def chain(args: argparse.Namespace) -> None:
     with tempfile.TemporaryDirectory() as tmp:
         d = Path(tmp)
         system = chain_system(HOPS, d)
-        rc, conf, _ = secure_bus(d, system)
-        pep = f"tcp/127.0.0.1:{free_port()}"
-        secure_kids = Children({"SUBSUME_ZENOH_CONFIG": str(conf["robot"])})
-        plain_kids = Children({"SUBSUME_ZENOH_CONNECT": pep, "SUBSUME_ZENOH_MODE": "peer"})
-        try:
-            secure_kids.subsume("router", "--zenoh-config", str(rc))
-            plain_kids.subsume("router", "--listen", pep)
-            time.sleep(1.0)  # both routers listening (a failed start shows as no tokens below)
+        with side_by_side(d, system) as (stacks, conf, pep):
             for i in range(1, HOPS + 1):
-                for kids in (secure_kids, plain_kids):
+                for kids in stacks.values():
                     kids.procs_("node", f"r{i}", "--system", str(system), "--clock", "wall")
             sender = Bus.open(BusSettings(config_file=str(conf["robot"])))
             listener = Bus.open(BusSettings(config_file=str(conf["observer"])))
@@ -91,9 +101,6 @@ def chain(args: argparse.Namespace) -> None:
             print(f"plot: {RESULTS / 'secure_chain.png'}")
             for b in (sender, listener, plain):
                 b.close()
-        finally:
-            secure_kids.close()
-            plain_kids.close()
 
 
 REFLEX_SYSTEM = "wander"
@@ -103,20 +110,11 @@ def reflex(args: argparse.Namespace) -> None:
     """The sonar-to-motor reflex, secure against peers, frames alternating 25 ms apart at 20 Hz."""
     from subsume.bus.messages import Header, encode
 
-    modules = [m for m in wiring.load(REFLEX_SYSTEM).modules if m != wiring.ROBOT]
-    with tempfile.TemporaryDirectory() as tmp:
-        d = Path(tmp)
-        rc, conf, _ = secure_bus(d, REFLEX_SYSTEM)
-        pep = f"tcp/127.0.0.1:{free_port()}"
-        stacks = {
-            "secure": Children({"SUBSUME_ZENOH_CONFIG": str(conf["robot"])}),
-            "peers": Children({"SUBSUME_ZENOH_CONNECT": pep, "SUBSUME_ZENOH_MODE": "peer"}),
-        }
+    system = wiring.load(REFLEX_SYSTEM)
+    modules = [m for m in system.modules if m != wiring.ROBOT]
+    with tempfile.TemporaryDirectory() as tmp, side_by_side(Path(tmp), REFLEX_SYSTEM) as (stacks, conf, pep):
         buses: dict[str, Bus] = {}
         try:
-            stacks["secure"].subsume("router", "--zenoh-config", str(rc))
-            stacks["peers"].subsume("router", "--listen", pep)
-            time.sleep(1.0)  # both routers listening (a failed start shows as no tokens below)
             for kids in stacks.values():
                 kids.procs_("mediator", "--system", REFLEX_SYSTEM, "--clock", "wall")
                 for mod in modules:
@@ -131,7 +129,7 @@ def reflex(args: argparse.Namespace) -> None:
             a = Answers(list(buses))
             odometry, frame = reflex_frames()
             for kind, b in buses.items():
-                for motors in wiring.load(REFLEX_SYSTEM).routes(wiring.ROBOT).values():  # turn or drive: first counts
+                for motors in system.routes(wiring.ROBOT).values():  # a turn or a drive: the first counts
                     b.subscribe(motors, lambda _k, _p, kind=kind: a.arrived(kind))
                 b.put(keys.out("robot", "robot", "odometry"), encode(odometry, Header("robot", 0, 0.0, 1)))
             t_next = time.perf_counter()
@@ -147,8 +145,6 @@ def reflex(args: argparse.Namespace) -> None:
         finally:
             for b in buses.values():
                 b.close()
-            for kids in stacks.values():
-                kids.close()
     n, lat = len(modules) + 1, a.lat
     print(line(f"reflex, default peers ({n} processes), 20 Hz", lat["peers"]))
     print(line("reflex, secure: clients of the mTLS router", lat["secure"], lat["peers"]))
