@@ -127,6 +127,14 @@ def _insert(cfg: zenoh.Config, key: str, value: object) -> None:
     cfg.insert_json5(key, json.dumps(value))
 
 
+def endpoint_address(endpoint: str) -> tuple[str, int]:
+    """The host and port of a Zenoh endpoint such as ``tls/10.77.0.1:7447`` (ValueError if it has none)."""
+    addr, sep, port = endpoint.partition("/")[2].rpartition(":")
+    if not sep:
+        raise ValueError(f"no host:port in {endpoint!r}")
+    return addr.strip("[]"), int(port)
+
+
 def connect_endpoints(config_file: str) -> list[str]:
     """The endpoints a Zenoh config file connects to (JSON5 as Zenoh reads it)."""
     import zenoh

@@ -8,6 +8,7 @@ from typing import Annotated
 import typer
 
 from .. import deployment, wiring
+from ..bus import config as busconfig
 from ..deployment import Deployment
 from ..errors import ConfigError
 from ..wiring import System
@@ -251,7 +252,12 @@ def certs_cmd(
         dep = deployment.load(manifest)
         hosts = list(dep.hosts)
         for h in dep.hosts.values():
-            addrs = [e.partition("/")[2].rsplit(":", 1)[0].strip("[]") for e in h.listen]
+            addrs = []
+            for i, e in enumerate(h.listen):
+                try:
+                    addrs.append(busconfig.endpoint_address(e)[0])
+                except ValueError as err:
+                    raise ConfigError(str(err), file=manifest, entry=f"hosts.{h.name}.listen[{i}]") from None
             routers[h.name] = sorted(
                 {*(a for a in addrs if a not in ("0.0.0.0", "::")), "127.0.0.1", "localhost", *extra}
             )

@@ -85,8 +85,7 @@ def _local_endpoint(client_config: str | None, manifest: str, host: str) -> tupl
     """Where a host's processes reach its own router: the first endpoint their config connects to."""
     eps = busconfig.connect_endpoints(client_config) if client_config else []
     try:
-        addr, port = eps[0].split("/", 1)[1].rsplit(":", 1)
-        return addr.strip("[]"), int(port)
+        return busconfig.endpoint_address(eps[0])
     except (IndexError, ValueError):
         raise ConfigError(
             f"the processes' config {client_config!r} does not say where they reach the host's router "
@@ -157,13 +156,13 @@ class Stack:
                 self.router_args = ["--zenoh-config", me.router_config]
                 self.settings = dep.settings(me.name)
                 self.router_at = _local_endpoint(self.settings.config_file, dep.file, me.name)
-                opts.router = True if opts.router is None else opts.router
             elif me.router:  # this host's router links to the other hosts'; its processes are peers on it
                 self.router_listen += me.listen
                 self.router_connect = me.connect
-                opts.router = True if opts.router is None else opts.router
             else:
                 self.settings = dep.settings(me.name)
+            if me.router and opts.router is None:
+                opts.router = True
         self.modules = [m for m, spec in self.system.modules.items() if m != wiring.ROBOT and spec.host in hosts]
         # a mediator on every host that runs modules, even with nothing to mediate yet: a layer attached
         # later may suppress a wire into one of them
@@ -175,21 +174,19 @@ class Stack:
         self.start_router = start_router
         if opts.attach and not (self.settings.config_file or self.settings.connect):
             self.settings.connect = [f"tcp/127.0.0.1:{opts.port}"]  # the bus of the `subsume up` below
-        if start_router and self.router_args:
-            if not _port_free(self.router_at[1], self.router_at[0]):
+        if start_router:
+            host, port = self.router_at
+            if not _port_free(port, host):
+                if self.router_args:  # a secure router: its file says where
+                    why, file, entry = "", dep.file if dep else None, f"hosts.{hosts[0]}.router_config"
+                else:
+                    why = ": pass --router-port, or --no-router to join the bus that is already there"
+                    file, entry = None, "--router-port"
                 raise ConfigError(
-                    f"port {self.router_at[1]} on {self.router_at[0]} is taken (another `subsume up`?)",
-                    file=dep.file if dep else None,
-                    entry=f"hosts.{hosts[0]}.router_config",
+                    f"port {port} on {host} is taken (another `subsume up`?){why}", file=file, entry=entry
                 )
-        elif start_router:
-            if not _port_free(opts.port):
-                raise ConfigError(
-                    f"port {opts.port} on 127.0.0.1 is taken (another `subsume up`?): pass --router-port, "
-                    "or --no-router to join the bus that is already there",
-                    entry="--router-port",
-                )
-            self.settings.connect = [f"tcp/127.0.0.1:{opts.port}"]
+            if not self.router_args:
+                self.settings.connect = [f"tcp/127.0.0.1:{port}"]
         env = {"SUBSUME_CLOCK": opts.clock}
         if dep is not None:
             env[deployment.ENV] = str(Path(dep.file).resolve())
