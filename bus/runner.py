@@ -193,7 +193,7 @@ class ModuleRunner(BusProcess):
         if self._unseen or due or reset:
             self.ports.begin_step(frozenset(self._unseen))
             if self._journal is not None:
-                self._write_journal(now, reset)
+                self._write_journal(self._journal, now, reset)
             self._unseen.clear()
             try:
                 outputs = self.module.step(self.ports, now)
@@ -219,9 +219,7 @@ class ModuleRunner(BusProcess):
             return None
         return clock.wall(self._next_timer - clock.now())
 
-    def _write_journal(self, now: float, reset: bool) -> None:
-        j = self._journal
-        assert j is not None
+    def _write_journal(self, j: _Output, now: float, reset: bool) -> None:
         rows = []
         for port in sorted(self._unseen):
             h = self.ports.header(port)

@@ -70,13 +70,13 @@ class Feelforce(Module):
         for i, (d, d0) in enumerate(zip(ring.ranges, old, strict=True)):
             if d >= min(self.p.near, ring.max_range) or d0 >= ring.max_range:
                 continue
-            a = ring.angle0 + i * 2 * math.pi / n
-            if moving and self.p.across < abs(math.cos(a)) < self.p.axis:
+            cos_a = math.cos(ring.angle0 + i * 2 * math.pi / n)
+            if moving and self.p.across < abs(cos_a) < self.p.axis:
                 continue  # oblique to the path: its own motion changes the range by an unknown amount
-            square = moving and abs(math.cos(a)) <= self.p.across
+            square = moving and abs(cos_a) <= self.p.across
             if square and d >= self.p.across_near:
                 continue  # square to the path, far: a wall met at a grazing angle closes fast there
-            towards = moved * math.cos(a)  # how much nearer its own motion brought a point on this beam
+            towards = moved * cos_a  # how much nearer its own motion brought a point on this beam
             c = (d0 - d - (towards if moving and towards > 0 else 0.0)) / dt
             if (self.p.across_approach if square else self.p.approach) < c < self.p.jump:
                 out[i] = c

@@ -187,14 +187,14 @@ def load(path: str | Path) -> Deployment:
         h.mode = mode
         h.listen = _strings(spec.get("listen", []), f, f"{entry}.listen")
         h.connect = _strings(spec.get("connect", []), f, f"{entry}.connect")
-        if h.router and not h.listen and "router_config" not in spec:
+        h.zenoh_config = _config_file(spec, "zenoh_config", path, f"{entry}.zenoh_config")
+        h.router_config = _config_file(spec, "router_config", path, f"{entry}.router_config")
+        if h.router and not h.listen and not h.router_config:
             raise ConfigError(
                 "a host with a router says where it listens for the other hosts (listen = [...])",
                 file=f,
                 entry=f"{entry}.listen",
             )
-        h.zenoh_config = _config_file(spec, "zenoh_config", path, f"{entry}.zenoh_config")
-        h.router_config = _config_file(spec, "router_config", path, f"{entry}.router_config")
         if h.router_config:
             h.router = True
             if not h.zenoh_config:

@@ -120,11 +120,12 @@ def run_processes(job: Job) -> tuple[dict[str, Any], dict[str, Any]]:
             cmd, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True, start_new_session=True
         )
         _running.add(p)
+        limit = job.duration / job.speed * 3 + 120  # [s] of wall time
         try:
-            _, err = p.communicate(timeout=job.duration / job.speed * 3 + 120)
+            _, err = p.communicate(timeout=limit)
         except subprocess.TimeoutExpired:
             _stop(p)
-            raise RuntimeError(f"sim run took over {job.duration / job.speed * 3 + 120:.0f} s: stopped") from None
+            raise RuntimeError(f"sim run took over {limit:.0f} s: stopped") from None
         finally:
             _running.discard(p)
         if p.returncode != 0 or not rep_path.is_file():
@@ -219,6 +220,7 @@ def bench(
             if on_done:
                 on_done(row)
 
+        _stopping.clear()
         signals = StopSignals(_stop_all)
         try:
             if workers <= 1 or len(todo) <= 1:

@@ -306,38 +306,30 @@ def test_the_secure_manifest_places_the_layers_as_the_one_its_rules_are_compiled
     assert acl.access_control(acl.grants(a)) == acl.access_control(acl.grants(b))
 
 
-def test_deploy_secure_refuses_an_endpoint_a_secure_router_cannot_use(tmp_path: Path) -> None:
-    import subprocess
-    import sys
-
+def test_deploy_secure_refuses_an_endpoint_a_secure_router_cannot_use(procs: Procs, tmp_path: Path) -> None:
     m = tmp_path / "m.toml"
     m.write_text('system = "explore"\n[hosts.robot]\nrouter = true\nlisten = ["udp/10.0.0.1:7447"]\n')
-    r = subprocess.run(
-        [sys.executable, "-m", "subsume", "deploy", "secure", str(m), "--certs", str(tmp_path), "--example"],
-        capture_output=True, text=True, timeout=60, cwd=tmp_path,
-    )  # fmt: skip
+    r = procs.run("deploy", "secure", str(m), "--certs", str(tmp_path), "--example", "-o", str(tmp_path / "out"))
     assert r.returncode == 2, r.stderr
     assert f"{m}: hosts.robot.listen[0]" in r.stderr and "not a tcp/ or tls/ endpoint" in r.stderr, r.stderr
 
 
 def test_certs_and_configs_from_a_manifest_give_each_host_a_router_linked_as_the_manifest_links_them(
-    tmp_path: Path,
+    procs: Procs, tmp_path: Path
 ) -> None:
     """`deploy certs --deployment` then `deploy secure`: each router's certificate is valid where the
     manifest has it listen; the workstation's router links to the robot's with its own password."""
     import json
-    import subprocess
-    import sys
 
     from cryptography import x509
 
-    def subsume(*args: str) -> None:
-        r = subprocess.run([sys.executable, "-m", "subsume", *args], capture_output=True, text=True, timeout=60)
-        assert r.returncode == 0, r.stderr
-
     tls, out = tmp_path / "tls", tmp_path / "secure"
-    subsume("deploy", "certs", str(tls), "--deployment", str(MANIFEST))
-    subsume("deploy", "secure", str(MANIFEST), "--certs", str(tls), "-o", str(out))
+    for args in (
+        ("deploy", "certs", str(tls), "--deployment", str(MANIFEST)),
+        ("deploy", "secure", str(MANIFEST), "--certs", str(tls), "-o", str(out)),
+    ):
+        r = procs.run(*args)
+        assert r.returncode == 0, r.stderr
     cert = x509.load_pem_x509_certificate((tls / "router-robot-cert.pem").read_bytes())
     sans = {
         str(a)
