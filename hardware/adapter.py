@@ -187,10 +187,12 @@ class Adapter(BusProcess):
         now = r.t if self.base.simulated else self.now()
         if self.base.simulated:
             self.bus.put(self._clock_key, self._encode_clock(now))
-        if r.sonar is not None:
-            self.publish(self._out["sonar"], "sonar", Sonar(tuple(r.sonar), 6.0, math.radians(15.0)), now)
+        # the pose first: a module that steps on the sonar frame (FEELFORCE, FREESPACE) then has the pose
+        # the frame was taken at, as in the lock-step executor, not the one a frame before
         x, y, th, s, v, w = r.odometry
         self.publish(self._out["odometry"], "odometry", Odometry(x, y, th, s, v, w), now)
+        if r.sonar is not None:
+            self.publish(self._out["sonar"], "sonar", Sonar(tuple(r.sonar), 6.0, math.radians(15.0)), now)
         self.publish(self._out["encoders"], "encoders", Encoders(*r.encoders), now)
         self.publish(self._out["bump"], "bump", Bump(r.bump), now)
         cv, cw = self.base.last_command
@@ -207,6 +209,7 @@ class Adapter(BusProcess):
         sim = self.base.sim  # type: ignore[attr-defined]
         steps_per_frame = max(1, round(FRAME / sim.dt))
         wall_per_frame = FRAME / self.speed
+        self._await_listeners()
         deadline = time.monotonic()
         self._publish(sim.read())
         next_track = 10.0
@@ -229,6 +232,13 @@ class Adapter(BusProcess):
             elif delay < -0.5:
                 self.counters["overruns"] += 1
                 deadline = time.monotonic()
+
+    def _await_listeners(self, timeout: float = 2.0) -> None:
+        """Hold sim time at 0 until a module's subscription to the sonar has reached this process (level
+        0 reads it): frames put before then reach nobody, and at speed 8 the first 50 ms of wall time lost
+        would be 0.4 s of the robot's life the modules never saw (the lock-step executor loses none)."""
+        if not self.bus.wait_subscribed(self._out["sonar"], timeout):
+            log.info("nobody listens on %s after %g s: the simulation starts anyway", self._out["sonar"], timeout)
 
     def _run_device(self) -> None:
         """Every ``period``, and at once when a motor command arrives: command, then collect readings."""

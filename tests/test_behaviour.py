@@ -357,9 +357,27 @@ def _ps(bus: object) -> dict:
     return snapshot(bus, "robot", 0.5)[0]
 
 
+def _moves_again(track: dict, still: float = 0.02, rest: float = 1.0) -> list[float]:
+    """Sim times at which the robot starts moving after standing still for ``rest`` seconds or more."""
+    t, x, y = track["t"], track["x"], track["y"]
+    out, since = [], None
+    for i in range(1, len(t)):
+        moving = math.dist((x[i], y[i]), (x[i - 1], y[i - 1])) > still * (t[i] - t[i - 1])
+        if not moving and since is None:
+            since = t[i - 1]
+        elif moving and since is not None:
+            if t[i - 1] - since >= rest:
+                out.append(t[i - 1])
+            since = None
+    return out
+
+
 def test_the_same_system_behaves_alike_at_two_simulation_speeds(procs: Procs, tmp_path: Path) -> None:
-    """Every timer runs on the bus clock (sim time): at speed 2 and at speed 8 the robot takes the same
-    path, up to what latency allows (the seed fixes the noise and WANDER's headings)."""
+    """Every timer runs on the bus clock (sim time): at speed 2 and at speed 8 WANDER's new headings come
+    at the same sim times, so the robot stands and moves on the same timeline, and it takes the same
+    first stretch of path. Later the paths may part: TURN closes its loop through the bus, and at speed 8
+    each millisecond of latency is 8 ms of turning, so one heading a few degrees off can put the robot on
+    the other side of a chair (measured: within 0.18 m for the first 10 s in 30 pairs, up to 1.2 m at 15 s)."""
     tracks, reps = [], []
     for speed in ("2", "8"):
         d = tmp_path / speed
@@ -389,8 +407,14 @@ def test_the_same_system_behaves_alike_at_two_simulation_speeds(procs: Procs, tm
         i = min(range(len(tr["t"])), key=lambda k: abs(tr["t"][k] - t))
         return tr["x"][i], tr["y"][i]
 
-    for t in (5.0, 10.0, 15.0, 19.5):
+    for t in (5.0, 10.0):
         assert math.dist(at(tracks[0], t), at(tracks[1], t)) < 0.3, t
+    # WANDER's period (10 s) on a wall clock would be 80 s of sim time at speed 8: no second start at all
+    starts = [_moves_again(tr) for tr in tracks]
+    assert starts[0], "the robot never stood still and moved again: nothing to compare"
+    assert len(starts[0]) == len(starts[1]), starts
+    for a, b in zip(*starts, strict=True):
+        assert abs(a - b) < 0.3, starts
 
 
 def test_supervised_restarts_follow_the_policy(procs: Procs) -> None:
