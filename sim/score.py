@@ -7,6 +7,8 @@ Report fields:
   ``static`` (a wall or furniture), ``robot_into_mover``, ``mover_fled`` (a mover caught the robot
   while it was getting away) and ``mover_hit`` (a mover hit a robot that was not getting away);
 - ``longest_stall_s``: the longest time the robot's centre stayed within 0.1 m of one spot;
+- ``longest_confined_s``: the same within 1 m: a robot that jitters or circles on one spot for minutes
+  makes progress by the stall's measure and none by this one;
 - ``min_clearance_m``: the smallest distance between the robot's surface and anything, over the run;
 - ``path_length_m``: ground-truth distance travelled;
 - ``rooms_visited``: rooms (named polygons of the world) the robot's centre entered, in order of visit;
@@ -56,6 +58,7 @@ def coverage(world: World, xs: np.ndarray, ys: np.ndarray, cell: float = 0.25, r
 
 
 STALL_RADIUS = 0.1  # [m]
+CONFINED_RADIUS = 1.0  # [m]
 
 
 def longest_stall(ts: np.ndarray, xs: np.ndarray, ys: np.ndarray, radius: float = STALL_RADIUS) -> float:
@@ -99,6 +102,7 @@ def score(world: World, track: dict[str, Any]) -> dict[str, Any]:
         "collisions": int(track.get("collisions", 0)),
         "collisions_by_kind": kinds,
         "longest_stall_s": round(longest_stall(ts, xs, ys), 2) if len(ts) == len(xs) else math.nan,
+        "longest_confined_s": round(longest_stall(ts, xs, ys, CONFINED_RADIUS), 2) if len(ts) == len(xs) else math.nan,
         "min_clearance_m": round(float(min(clear)), 4) if clear else math.nan,
         "path_length_m": round(path, 3),
         "rooms_visited": rooms,

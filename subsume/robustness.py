@@ -15,6 +15,7 @@ import contextlib
 import csv
 import json
 import math
+import multiprocessing
 import os
 import signal
 import subprocess
@@ -22,7 +23,6 @@ import sys
 import tempfile
 import threading
 from collections.abc import Callable, Iterable
-from concurrent.futures import ProcessPoolExecutor, as_completed
 from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Any
@@ -155,6 +155,12 @@ def _stop_all() -> None:
         _stop(p)
 
 
+def _worker_signals() -> None:
+    """A pool worker leaves Ctrl-C and SIGTERM to the bench, which terminates it."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    signal.signal(signal.SIGTERM, signal.SIG_DFL)
+
+
 def run_job(job: Job) -> dict[str, Any]:
     """One run, as the row the table keeps (with a thinned track for the contact sheet)."""
     try:
@@ -179,6 +185,7 @@ ROW_FIELDS = (
     "collisions",
     "collisions_by_kind",
     "longest_stall_s",
+    "longest_confined_s",
     "rooms_visited",
     "door_passages",
     "coverage",
@@ -230,13 +237,22 @@ def bench(
                         break  # the run was cut short by the stop: not kept, done again on resume
                     keep(row)
             else:
-                with ProcessPoolExecutor(max_workers=workers) as pool:
-                    futures = [pool.submit(run_job, j) for j in todo]
-                    for fut in as_completed(futures):
-                        if _stopping.is_set():
-                            pool.shutdown(wait=False, cancel_futures=True)
-                            break
-                        keep(fut.result())
+                # a Pool, not an executor: on a stop its workers are terminated mid-run (an executor
+                # can only cancel runs not yet started, and the queued ones ran on for minutes)
+                pool = multiprocessing.get_context("spawn").Pool(workers, initializer=_worker_signals)
+                try:
+                    rows_in = pool.imap_unordered(run_job, todo)
+                    left = len(todo)
+                    while left and not _stopping.is_set():
+                        try:
+                            row = rows_in.next(timeout=0.2)  # a stop is seen within 0.2 s, not at a run's end
+                        except multiprocessing.TimeoutError:
+                            continue
+                        keep(row)
+                        left -= 1
+                finally:
+                    pool.terminate()
+                    pool.join()
         finally:
             signals.restore()
     if _stopping.is_set():
@@ -263,6 +279,7 @@ def summarise(rows: list[dict[str, Any]], stall_limit: float = 60.0) -> dict[str
         failed = [r for r in rows if r["system"] == system and "error" in r]
         multi = [r for r in mine if r.get("rooms_in_world", 1) >= 2]
         stalls = [float(r["longest_stall_s"]) for r in mine]
+        confined = [float(r["longest_confined_s"]) for r in mine if "longest_confined_s" in r]  # older rows lack it
         out[system] = {
             "runs": len(mine),
             "failed_runs": len(failed),
@@ -272,6 +289,7 @@ def summarise(rows: list[dict[str, Any]], stall_limit: float = 60.0) -> dict[str
             "runs_robot_into_mover": sum(1 for r in mine if kinds_of(r).get("robot_into_mover", 0)),
             "longest_stall_s": max(stalls, default=0.0),
             "runs_stalled_over_limit": sum(1 for s in stalls if s > stall_limit),
+            "longest_confined_s": max(confined, default=math.nan),
             "multi_room_worlds": len(multi),
             "reached_2_rooms": sum(1 for r in multi if len(r["rooms_visited"]) >= 2),
             "mean_coverage": round(sum(r["coverage"] for r in mine) / len(mine), 3) if mine else 0.0,
@@ -355,16 +373,16 @@ def markdown_summary(summary: dict[str, dict[str, Any]]) -> str:
     """The summary as the README's table: one row per system, the issue's targets as columns."""
     head = (
         "| system | runs | static collisions | hit while not fleeing | hit while fleeing | runs into a mover "
-        "| longest stall | stalls > 60 s | >= 2 rooms (multi-room worlds) | mean coverage |"
+        "| longest stall | stalls > 60 s | longest within 1 m | >= 2 rooms (multi-room worlds) | mean coverage |"
     )
-    lines = [head, "|" + " --- |" * 10]
+    lines = [head, "|" + " --- |" * 11]
     for system, s in summary.items():
         multi = s["multi_room_worlds"]
         into = s["runs_robot_into_mover"]
         lines.append(
             f"| `{system}` | {s['runs']} | {s['static_collisions']} | {s['hit_while_not_fleeing']} | "
             f"{s['hit_while_fleeing']} | {into} ({100.0 * into / (s['runs'] or 1):.1f} %) | "
-            f"{s['longest_stall_s']:.0f} s | {s['runs_stalled_over_limit']} | "
+            f"{s['longest_stall_s']:.0f} s | {s['runs_stalled_over_limit']} | {s['longest_confined_s']:.0f} s | "
             f"{s['reached_2_rooms']}/{multi} ({100.0 * s['reached_2_rooms'] / max(1, multi):.0f} %) | "
             f"{100 * s['mean_coverage']:.0f} % |"
         )
@@ -381,7 +399,8 @@ def format_summary(summary: dict[str, dict[str, Any]]) -> str:
             f"{system:<10} {s['runs']} runs ({s['failed_runs']} failed): static collisions {s['static_collisions']}, "
             f"hit while not fleeing {s['hit_while_not_fleeing']}, hit while fleeing {s['hit_while_fleeing']}, "
             f"into a mover in {s['runs_robot_into_mover']} runs ({100.0 * s['runs_robot_into_mover'] / runs:.1f} %); "
-            f"longest stall {s['longest_stall_s']:.0f} s ({s['runs_stalled_over_limit']} runs over 60 s); "
+            f"longest stall {s['longest_stall_s']:.0f} s ({s['runs_stalled_over_limit']} runs over 60 s), "
+            f"within 1 m of a spot {s['longest_confined_s']:.0f} s; "
             f">=2 rooms in {s['reached_2_rooms']}/{multi} multi-room worlds ({pct:.0f} %); "
             f"coverage {s['mean_coverage']:.2f}"
         )

@@ -100,6 +100,18 @@ def test_driving_into_a_wall_is_static_and_a_stall_is_measured() -> None:
     assert 3.0 < rep["longest_stall_s"] < 5.0
 
 
+def test_circling_on_one_spot_is_no_stall_but_is_confinement() -> None:
+    """Progress by the stall's measure (0.1 m), none by the confinement's (1 m): a robot circling a
+    0.4 m circle for 100 s, then leaving."""
+    w = world.parse({"start": {"x": 1.0, "y": 1.0, "theta": 0.0}, "wall": [{"points": [[0, 0], [9, 0]]}]})
+    ts = [0.05 * k for k in range(2400)]
+    xs = [1.0 + 0.4 * math.sin(0.75 * min(t, 100)) + 0.3 * max(0.0, t - 100) for t in ts]
+    ys = [1.4 - 0.4 * math.cos(0.75 * min(t, 100)) for t in ts]
+    rep = score.score(w, {"t": ts, "x": xs, "y": ys})
+    assert rep["longest_stall_s"] < 2.0
+    assert 99.0 < rep["longest_confined_s"] < 105.0
+
+
 def test_sim_gen_writes_a_world_sim_run_can_read(procs: Procs, tmp_path: Path) -> None:
     out = tmp_path / "w.toml"
     r = procs.run("sim", "gen", "--seed", "7", "--kind", "corridors", "-o", str(out), "--plot", str(tmp_path / "w.png"))
@@ -158,3 +170,27 @@ def test_a_process_bench_told_to_stop_takes_its_run_down_and_keeps_nothing_half_
     assert p.returncode == 130 and b"0 of 1 runs kept" in err and b"resumes" in err, err
     log = tmp_path / "runs.jsonl"
     assert not log.exists() or log.read_text() == ""
+
+
+def test_a_parallel_bench_told_to_stop_ends_its_workers_at_once(procs: Procs, tmp_path: Path) -> None:
+    """SIGTERM to a lock-step bench running two runs at once: the workers are ended mid-run (they
+    used to run on through the queued runs), the exit says how to resume, and nothing is left running."""
+    import signal
+    import time
+
+    from conftest import tagged_pids
+
+    args = ("sim", "bench", "--systems", "wander", "--worlds", "6", "--duration", "600", "--lockstep")
+    p = procs.start(*args, "--jobs", "2", "-o", str(tmp_path), capture=True)
+
+    def workers() -> int:  # the bench's helpers, whatever they are: every tagged process but the bench
+        return len([pid for pid in tagged_pids() if pid != p.pid])
+
+    deadline = time.monotonic() + 60
+    while workers() < 2:
+        assert time.monotonic() < deadline and p.poll() is None, "the bench never started its workers"
+        time.sleep(0.1)  # polling /proc for the workers: nothing to await
+    p.send_signal(signal.SIGTERM)
+    _, err = p.communicate(timeout=20)  # one run is minutes of CPU at this duration: cut, not finished
+    assert p.returncode == 130 and b"runs kept" in err and b"resumes" in err, err
+    assert workers() == 0
