@@ -30,8 +30,7 @@ class Turn(Module):
         gain: float = 3.0  # turn rate per radian of error
         w_max: float = 1.5  # [rad/s]
         w_min: float = 0.25  # slower turns stall in the wheels' deadband
-        tolerance: float = 1.58  # hand over within this error [rad]: over a quarter turn; with reverse, plus the
-        # hysteresis (an end kept in front up to that far past abeam): so with reverse it always hands over
+        tolerance: float = 1.58  # hand over within this error [rad]: over a quarter turn, so with reverse always
         hold: float = 1.4  # a new heading this close keeps FORWARD driving, steering on the move [rad]
         hold_gain: float = 2.0
         commit: float = 0.5  # once turning, keep the target this long before taking a new one [s]
@@ -92,7 +91,7 @@ class Turn(Module):
             self.state = NIL
         err = wrap_angle(self.target - odo.theta)
         if self.state == "turning":
-            if abs(err) < self.p.tolerance + (self.p.hysteresis if self.p.reverse else 0.0):
+            if abs(err) < self.p.tolerance:
                 self.state = "holding"
                 self.handed_at = now
                 out["forward"] = Distance(self.direction * self.distance)

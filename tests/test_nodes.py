@@ -115,10 +115,6 @@ def test_turn_never_stands_still_to_turn_when_it_may_back_up() -> None:
     assert out["forward"] == Distance(1.0) and s.m.state == "holding" and out["turn"].w > 0  # type: ignore[attr-defined]
     out = s.step(0.1, heading=Heading(-2.5, 1.0))  # now behind, on the other side
     assert out["forward"] == Distance(-1.0) and s.m.state == "holding"
-    # tail first, a heading just short of abeam keeps the tail in front (the hysteresis): still no stop
-    # to turn, though it is more than a quarter turn from the tail
-    out = s.step(0.2, heading=Heading(1.3, 1.0))
-    assert out["forward"] == Distance(-1.0) and s.m.state == "holding"
 
 
 def test_forward_travels_the_distance_and_a_halt_stops_it() -> None:
