@@ -377,7 +377,7 @@ def test_the_same_system_behaves_alike_at_two_simulation_speeds(procs: Procs, tm
     at the same sim times, so the robot stands and moves on the same timeline, and it takes the same
     first stretch of path. Later the paths may part: TURN closes its loop through the bus, and at speed 8
     each millisecond of latency is 8 ms of turning, so one heading a few degrees off can put the robot on
-    the other side of a chair (measured: within 0.18 m for the first 10 s in 30 pairs, up to 1.2 m at 15 s)."""
+    the other side of a chair (measured: within 0.18 m for the first 10 s in 28 pairs, up to 1.2 m at 15 s)."""
     tracks, reps = [], []
     for speed in ("2", "8"):
         d = tmp_path / speed
