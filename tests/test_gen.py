@@ -191,6 +191,6 @@ def test_a_parallel_bench_told_to_stop_ends_its_workers_at_once(procs: Procs, tm
         assert time.monotonic() < deadline and p.poll() is None, "the bench never started its workers"
         time.sleep(0.1)  # polling /proc for the workers: nothing to await
     p.send_signal(signal.SIGTERM)
-    _, err = p.communicate(timeout=20)  # one run is minutes of CPU at this duration: cut, not finished
+    _, err = p.communicate(timeout=20)  # six runs of ~8 s each on two workers: the old pool ran them all
     assert p.returncode == 130 and b"runs kept" in err and b"resumes" in err, err
     assert workers() == 0
