@@ -4,10 +4,17 @@ For debugging behaviours in isolation and tuning parameters fast (the paper's "d
 behavior in isolation"); deterministic for a seed. It uses the same modules, the same wiring and the
 same mediation logic as the distributed system — only the transport differs — so what it shows is what
 the processes do, minus latency. The real thing is ``subsume sim run``.
+
+``latency`` puts the latency back, deterministically: every message (sensor frames, each module's
+outputs, motor commands) reaches its sink that many sim seconds after it was sent, at the simulator's
+step (10 ms), and modules step on it there. A process-per-module robot at ``--speed 8`` sees a few
+milliseconds per hop of wall time, that is 10-40 ms of sim time: what that does to a behaviour can be
+seen, and replayed, without the processes.
 """
 
 from __future__ import annotations
 
+import heapq
 from collections import defaultdict
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -34,7 +41,7 @@ class _Inst:
 class Lockstep:
     """Run ``system`` against a sim backend; ``tap`` sees every message a source sends."""
 
-    def __init__(self, system: System, base: object, *, watchdog: float = 0.3) -> None:
+    def __init__(self, system: System, base: object, *, watchdog: float = 0.3, latency: float = 0.0) -> None:
         from .hardware.simbase import SimBase
 
         if not isinstance(base, SimBase):
@@ -42,6 +49,8 @@ class Lockstep:
         self.system = system
         self.base = base
         self.watchdog = watchdog
+        self.latency = latency  # [s] every message takes to reach its sink (0: within the frame)
+        self.in_flight: list[tuple[float, int, str, str, Message, Header]] = []  # a heap by arrival
         self.t = 0.0
         self.plan = system.mediation_plan(None)
         self.insts: dict[str, _Inst] = {}
@@ -84,15 +93,28 @@ class Lockstep:
             if fate == PASSED:
                 targets.append(tuple(sink.split(".")))  # type: ignore[arg-type]
         for mod, port in targets:
-            if mod == ROBOT:
-                if isinstance(msg, Velocity):
-                    self.cmd[port] = (msg.v, msg.w, self.t)
-                continue
-            inst = self.insts[mod]
-            if inst.alive:
-                inst.pending[port] = Slot(msg, hdr, self.t)
+            if self.latency > 0:
+                heapq.heappush(self.in_flight, (self.t + self.latency, self.seq, mod, port, msg, hdr))
+                self.seq += 1
+            else:
+                self._arrive(mod, port, msg, hdr)
         for mod in self.resets.get(src, []):
             self.insts[mod].reset = True
+
+    def _arrive(self, mod: str, port: str, msg: Message, hdr: Header) -> None:
+        if mod == ROBOT:
+            if isinstance(msg, Velocity):
+                self.cmd[port] = (msg.v, msg.w, self.t)
+            return
+        inst = self.insts[mod]
+        if inst.alive:
+            inst.pending[port] = Slot(msg, hdr, self.t)
+
+    def _land(self) -> None:
+        """Hand over the messages whose latency has passed."""
+        while self.in_flight and self.in_flight[0][0] <= self.t + 1e-9:
+            _, _, mod, port, msg, hdr = heapq.heappop(self.in_flight)
+            self._arrive(mod, port, msg, hdr)
 
     def _run_modules(self) -> None:
         # a few rounds per frame so that chains of modules settle within the frame, like the
@@ -138,16 +160,20 @@ class Lockstep:
         sim = self.base.sim
         steps = max(1, round(FRAME / sim.dt))
         while self.t < duration - 1e-9:
-            for _ in range(steps):
+            for k in range(steps):
                 self.base.drive(*self.command())
                 sim.step()
                 self.t = sim.t
+                if self.latency > 0 and k < steps - 1:
+                    self._land()  # messages land between frames too, and modules step on them
+                    self._run_modules()
             r = sim.read()
             x, y, th, s, v, w = r.odometry
             self._deliver("robot.sonar", Sonar(tuple(r.sonar or ()), sim.ring.max_range, sim.ring.angle0))
             self._deliver("robot.odometry", Odometry(x, y, th, s, v, w))
             self._deliver("robot.encoders", Encoders(*r.encoders))
             self._deliver("robot.bump", Bump(r.bump))
+            self._land()
             self._run_modules()
             if on_frame is not None:
                 on_frame(self)

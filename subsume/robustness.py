@@ -44,10 +44,12 @@ class Job:
     duration: float
     mode: str = "lockstep"
     speed: float = 8.0
+    latency: float = 0.0  # lock-step only: sim seconds every message takes
 
     @property
     def key(self) -> str:
-        return f"{self.mode}:{self.system}:{Path(self.world).stem}:{self.seed}:{self.duration:g}"
+        key = f"{self.mode}:{self.system}:{Path(self.world).stem}:{self.seed}:{self.duration:g}"
+        return f"{key}:latency={self.latency:g}" if self.latency else key
 
 
 def make_worlds(out: Path, count: int, seed: int, kinds: Iterable[str]) -> list[tuple[str, str, int]]:
@@ -72,7 +74,7 @@ def run_lockstep(job: Job) -> tuple[dict[str, Any], dict[str, Any]]:
     from .sim import score
 
     w = worlds.load(job.world)
-    L = Lockstep(wiring.load(job.system), sim_base(w, seed=job.seed))
+    L = Lockstep(wiring.load(job.system), sim_base(w, seed=job.seed), latency=job.latency)
     L.run(job.duration)
     sim = L.base.sim
     tr = sim.track

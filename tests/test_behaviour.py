@@ -55,6 +55,29 @@ def test_level0_flees_an_obstacle_coming_at_it_and_never_collides(seed: int) -> 
     assert not (x > 3.2 and y < 1.5)
 
 
+def test_lockstep_latency_delays_every_message_by_that_much_and_level0_still_flees() -> None:
+    """With latency, each message lands that long after it was sent (sensor frames, the modules'
+    outputs, motor commands alike); level 0 keeps its promise with 40 ms per hop."""
+    sent: list[float] = []
+    landed: list[float] = []
+    L = Lockstep(wiring.load("level0"), sim_base(world.load("flee"), seed=0), latency=0.04)
+    L.taps.append(lambda t, src, _msg: sent.append(t) if src == "runaway.heading" else None)
+
+    def watch(L: Lockstep) -> None:
+        slot = L.insts["turn"].ports._slots.get("heading")
+        if slot is not None and (not landed or slot[2] != landed[-1]):
+            landed.append(slot[2])
+
+    L.run(60.0, watch)
+    assert sent, "RUNAWAY fled"
+    lags = [at - max(t for t in sent if t <= at + 1e-9 - 0.04) for at in landed]
+    assert all(lag == pytest.approx(0.04, abs=1e-6) for lag in lags), lags[:5]
+    assert report(L)["collisions"] == 0
+    plain = Lockstep(wiring.load("level0"), sim_base(world.load("flee"), seed=0))
+    plain.run(60.0)
+    assert L.base.sim.pose != plain.base.sim.pose  # the latency changed the run
+
+
 @pytest.mark.parametrize("seed", range(3))
 def test_an_obstacle_jumping_into_the_path_halts_forward_motion_then_the_robot_turns_away(seed: int) -> None:
     s = wiring.load("wander")

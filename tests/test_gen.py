@@ -121,6 +121,19 @@ def test_sim_gen_writes_a_world_sim_run_can_read(procs: Procs, tmp_path: Path) -
     assert r.returncode == 2 and "unknown kind" in r.stderr
 
 
+def test_a_lockstep_bench_with_latency_keeps_its_runs_apart_and_refuses_it_for_processes(
+    procs: Procs, tmp_path: Path
+) -> None:
+    args = ["sim", "bench", "--systems", "level0", "--worlds", "1", "--duration", "5", "-o", str(tmp_path)]
+    r = procs.run(*args, "--latency", "0.02")
+    assert r.returncode == 2 and "--latency is for --lockstep" in r.stderr
+    assert procs.run(*args, "--lockstep", "--latency", "2").returncode == 2
+    assert procs.run(*args, "--lockstep").returncode == 0
+    assert procs.run(*args, "--lockstep", "--latency", "0.02").returncode == 0
+    keys = [json.loads(line)["key"] for line in (tmp_path / "runs.jsonl").read_text().splitlines()]
+    assert keys == ["lockstep:level0:gen-rooms-1:1:5", "lockstep:level0:gen-rooms-1:1:5:latency=0.02"]
+
+
 @pytest.mark.timeout(600)
 def test_a_small_robustness_bench_has_no_static_collision_and_no_long_stall(procs: Procs, tmp_path: Path) -> None:
     """6 generated worlds x 2 systems x 2 sim-minutes in lock step; then resumed, it runs nothing again."""

@@ -150,6 +150,9 @@ def sim_bench(
     ] = False,
     jobs: Annotated[int, typer.Option("--jobs", "-j", help="Runs at once (default: cores; 1 with --processes).")] = 0,
     speed: Annotated[float, typer.Option("--speed", help="With --processes: sim seconds per wall second.")] = 8.0,
+    latency: Annotated[
+        float, typer.Option("--latency", help="With --lockstep: sim seconds every message takes (e.g. 0.02).")
+    ] = 0.0,
     out: Annotated[str, typer.Option("--out", "-o", help="Results folder (resumed if it holds runs).")] = "bench-out",
     worst: Annotated[int, typer.Option("--worst", help="Runs on the contact sheet.")] = 8,
     check: Annotated[
@@ -173,12 +176,20 @@ def sim_bench(
             raise typer.BadParameter(f"unknown kind {k!r}; expected {', '.join(gen.KINDS)}", param_hint="--kinds")
     if n_worlds < 1 or not duration > 0:
         raise typer.BadParameter("--worlds and --duration must be > 0")
+    if not 0 <= latency <= 1:
+        raise typer.BadParameter(f"--latency must be within 0-1 s, not {latency:g}")
+    if latency and not lockstep:
+        raise typer.BadParameter("--latency is for --lockstep: with --processes the bus has its own")
     mode = "lockstep" if lockstep else "processes"
     workers = jobs or ((os.cpu_count() or 1) if lockstep else 1)
     root = Path(out)
     root.mkdir(parents=True, exist_ok=True)
     made = robustness.make_worlds(root, n_worlds, seed, kind_list)
-    todo = [robustness.Job(s, path, kind, wseed, duration, mode, speed) for path, kind, wseed in made for s in names]
+    todo = [
+        robustness.Job(s, path, kind, wseed, duration, mode, speed, latency)
+        for path, kind, wseed in made
+        for s in names
+    ]
     typer.echo(f"{len(todo)} runs ({mode}, {workers} at once, {duration:g} sim-s each) into {root}/")
     try:
         with typer.progressbar(length=len(todo), label="runs") as bar:
