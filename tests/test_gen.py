@@ -121,17 +121,20 @@ def test_sim_gen_writes_a_world_sim_run_can_read(procs: Procs, tmp_path: Path) -
     assert r.returncode == 2 and "unknown kind" in r.stderr
 
 
-def test_a_lockstep_bench_with_latency_keeps_its_runs_apart_and_refuses_it_for_processes(
-    procs: Procs, tmp_path: Path
-) -> None:
+def test_a_lockstep_bench_with_latency_or_another_sample_keeps_its_runs_apart(procs: Procs, tmp_path: Path) -> None:
     args = ["sim", "bench", "--systems", "level0", "--worlds", "1", "--duration", "5", "-o", str(tmp_path)]
     r = procs.run(*args, "--latency", "0.02")
     assert r.returncode == 2 and "--latency is for --lockstep" in r.stderr
     assert procs.run(*args, "--lockstep", "--latency", "2").returncode == 2
     assert procs.run(*args, "--lockstep").returncode == 0
     assert procs.run(*args, "--lockstep", "--latency", "0.02").returncode == 0
+    assert procs.run(*args, "--lockstep", "--sample", "2").returncode == 0
     keys = [json.loads(line)["key"] for line in (tmp_path / "runs.jsonl").read_text().splitlines()]
-    assert keys == ["lockstep:level0:gen-rooms-1:1:5", "lockstep:level0:gen-rooms-1:1:5:latency=0.02"]
+    assert keys == [
+        "lockstep:level0:gen-rooms-1:1:5",
+        "lockstep:level0:gen-rooms-1:1:5:latency=0.02",
+        "lockstep:level0:gen-rooms-1:2001:5",  # the same world, another seed
+    ]
 
 
 @pytest.mark.timeout(600)

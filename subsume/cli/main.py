@@ -153,6 +153,10 @@ def sim_bench(
     latency: Annotated[
         float, typer.Option("--latency", help="With --lockstep: sim seconds every message takes (e.g. 0.02).")
     ] = 0.0,
+    sample: Annotated[
+        int,
+        typer.Option("--sample", help="Another sample of the same worlds: each run's seed is its world's + 1000 x N."),
+    ] = 0,
     out: Annotated[str, typer.Option("--out", "-o", help="Results folder (resumed if it holds runs).")] = "bench-out",
     worst: Annotated[int, typer.Option("--worst", help="Runs on the contact sheet.")] = 8,
     check: Annotated[
@@ -178,6 +182,8 @@ def sim_bench(
         raise typer.BadParameter("--worlds and --duration must be > 0")
     if not 0 <= latency <= 1:
         raise typer.BadParameter(f"--latency must be within 0-1 s, not {latency:g}")
+    if sample < 0:
+        raise typer.BadParameter(f"--sample must be >= 0, not {sample}")
     if latency and not lockstep:
         raise typer.BadParameter("--latency is for --lockstep: with --processes the bus has its own")
     mode = "lockstep" if lockstep else "processes"
@@ -186,7 +192,7 @@ def sim_bench(
     root.mkdir(parents=True, exist_ok=True)
     made = robustness.make_worlds(root, n_worlds, seed, kind_list)
     todo = [
-        robustness.Job(s, path, kind, wseed, duration, mode, speed, latency)
+        robustness.Job(s, path, kind, wseed + 1000 * sample, duration, mode, speed, latency)
         for path, kind, wseed in made
         for s in names
     ]
