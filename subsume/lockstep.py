@@ -15,6 +15,7 @@ seen, and replayed, without the processes.
 from __future__ import annotations
 
 import heapq
+import itertools
 from collections import defaultdict
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -51,6 +52,7 @@ class Lockstep:
         self.watchdog = watchdog
         self.latency = latency  # [s] every message takes to reach its sink (0: within the frame)
         self.in_flight: list[tuple[float, int, str, str, Message, Header]] = []  # a heap by arrival
+        self.sent = itertools.count()  # keeps messages due at the same time in the order they were sent
         self.t = 0.0
         self.plan = system.mediation_plan(None)
         self.insts: dict[str, _Inst] = {}
@@ -94,8 +96,7 @@ class Lockstep:
                 targets.append(tuple(sink.split(".")))  # type: ignore[arg-type]
         for mod, port in targets:
             if self.latency > 0:
-                heapq.heappush(self.in_flight, (self.t + self.latency, self.seq, mod, port, msg, hdr))
-                self.seq += 1
+                heapq.heappush(self.in_flight, (self.t + self.latency, next(self.sent), mod, port, msg, hdr))
             else:
                 self._arrive(mod, port, msg, hdr)
         for mod in self.resets.get(src, []):
