@@ -64,9 +64,9 @@ def test_lockstep_latency_delays_every_message_by_that_much_and_level0_still_fle
     L.taps.append(lambda t, src, _msg: sent.append(t) if src == "runaway.heading" else None)
 
     def watch(L: Lockstep) -> None:
-        slot = L.insts["turn"].ports._slots.get("heading")
-        if slot is not None and (not landed or slot[2] != landed[-1]):
-            landed.append(slot[2])
+        at = L.t - L.insts["turn"].ports.age("heading", L.t)  # when TURN's heading register was last filled
+        if math.isfinite(at) and (not landed or at != landed[-1]):
+            landed.append(at)
 
     L.run(60.0, watch)
     assert sent, "RUNAWAY fled"
