@@ -33,6 +33,7 @@ class Turn(Module):
         tolerance: float = 1.58  # hand over within this error [rad]: over a quarter turn, so with reverse always
         hold: float = 1.4  # a new heading this close keeps FORWARD driving, steering on the move [rad]
         hold_gain: float = 2.0
+        w_hand: float = 2.0  # the hand-over's first correction may be this fast (the sim base's top) [rad/s]
         commit: float = 0.5  # once turning, keep the target this long before taking a new one [s]
         reverse: bool = True  # take a heading behind the robot tail first
         hysteresis: float = 0.35  # keep the current end in front until a heading is this far past abeam [rad]
@@ -53,6 +54,10 @@ class Turn(Module):
             limit = math.pi / 2
         self.direction = -1.0 if self.p.reverse and abs(angle) > limit else 1.0
         self.target = theta + angle + (math.pi if self.direction < 0 else 0.0)
+
+    def steer(self, err: float, limit: float) -> Velocity:
+        """The turn rate that steers towards the heading while FORWARD drives, never over ``limit``."""
+        return Velocity(0.0, max(-limit, min(limit, self.p.hold_gain * err)))
 
     def step(self, ports: Ports, now: float) -> Outputs:
         odo = ports.get("odometry", Odometry)
@@ -95,13 +100,13 @@ class Turn(Module):
                 self.state = "holding"
                 self.handed_at = now
                 out["forward"] = Distance(self.direction * self.distance)
-                out["turn"] = Velocity(0.0, self.p.hold_gain * err)
+                out["turn"] = self.steer(err, self.p.w_hand)
             else:
                 w = max(self.p.w_min, min(self.p.w_max, self.p.gain * abs(err)))
                 out["turn"] = Velocity(0.0, math.copysign(w, err))
         elif self.state == "holding":
             if ports.new("odometry"):
-                out["turn"] = Velocity(0.0, max(-self.p.w_max, min(self.p.w_max, self.p.hold_gain * err)))
+                out["turn"] = self.steer(err, self.p.w_max)
         elif was != NIL:
             out["turn"] = Velocity(0.0, 0.0)
         if (self.state == NIL) != (was == NIL):

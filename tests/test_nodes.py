@@ -280,6 +280,18 @@ def test_turn_takes_a_heading_behind_tail_first_and_goes_at_once() -> None:
     assert "forward" not in out and s2.m.state == "turning"  # the paper's way: turn round first
 
 
+def test_turn_never_commands_a_turn_faster_than_its_limit_even_as_it_hands_over() -> None:
+    """Handed over with the heading almost abeam, the error is near a quarter turn: the steering
+    correction must be within the base's top rate (``w_hand``: the base would clamp it, and count it),
+    and then within ``w_max``."""
+    s = Script(load_node("turn")())
+    s.step(0, odometry=odo())
+    out = s.step(0.05, heading=Heading(1.5, 1.0))  # just short of abeam: nose first, 1.5 rad to go
+    assert s.m.state == "holding" and out["forward"] == Distance(1.0)
+    assert 0 < out["turn"].w <= s.m.p.w_hand  # type: ignore[attr-defined]
+    assert 0 < s.step(0.1, odometry=odo())["turn"].w <= s.m.p.w_max  # type: ignore[attr-defined]
+
+
 def test_forward_reverses_a_negative_distance_and_only_the_rear_halt_stops_that() -> None:
     s = Script(load_node("forward")(v_max=0.3))
     s.step(0, odometry=odo(s=0.0))
