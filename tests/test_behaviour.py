@@ -181,6 +181,29 @@ def test_the_wall_hugging_robot_goes_through_doors_into_most_rooms() -> None:
     assert good >= 4
 
 
+@pytest.mark.timeout(600)
+def test_the_floor_plans_issue_13_complained_of() -> None:
+    """The issue's three complaints, as read here (``sim/worlds``), 10 sim-minutes as the bench runs
+    them: the wanderer run into by a cart it stood before, the wall-hugger left in its second room, the
+    wall-hugger shuttling in the first arm of an L-shaped hall. Three seeds each."""
+    from subsume import robustness
+
+    def runs(system: str, name: str) -> list[dict]:
+        rows = [robustness.run_job(robustness.Job(system, name, "shipped", seed, 600.0)) for seed in range(3)]
+        for r in rows:
+            assert "error" not in r, r.get("error")
+            assert r["collisions_by_kind"]["static"] == 0 and r["longest_stall_s"] <= 60.0, r["key"]
+        return rows
+
+    for r in runs("wander", "storeroom"):
+        assert r["collisions"] == 0, (r["key"], r["collisions_by_kind"])  # not even while fleeing
+    row = runs("doors", "rooms-in-a-row")
+    assert all(len(r["rooms_visited"]) >= 2 for r in row) and sum("third" in r["rooms_visited"] for r in row) >= 2
+    hall = runs("doors", "l-hall")
+    assert all("room-a" in r["rooms_visited"] for r in hall)
+    assert any("room-b" in r["rooms_visited"] for r in hall), "never followed the wall round the bend"
+
+
 def test_wall_robot_degrades_kill_doors_then_wall() -> None:
     """Kill level 2 (DOOR, SEEK, ...): plain wall following resumes. Kill WALL: level 0 keeps it safe."""
     s = wiring.load("doors")
