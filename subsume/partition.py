@@ -169,6 +169,22 @@ class Deployed:
             time.sleep(0.2)  # polling the recording, as above
         raise TimeoutError(f"{sorted(who)} never held {sink} within {timeout:.0f} s (see {self.recording})")
 
+    def wait_lateness(
+        self, after: float, count: int, least: float, timeout: float, mark: str
+    ) -> tuple[float, list[float], list[dict[str, Any]]]:
+        """Observe the off-board messages the robot's mediator passes from ``after``: for at least
+        ``least`` seconds, and until ``count`` of them have (PATHPLAN falls quiet between goals, so a
+        fixed window can hold none), or ``timeout`` seconds from ``after``. Returns the window's end
+        (marked ``mark``), how late each message came, and the recording."""
+        time.sleep(max(0.0, after + least - time.monotonic()))  # the window's least length: a span, not an event
+        while True:
+            end = self.mark(mark)
+            rows = self.rows()
+            late = lateness(self, rows, after, end)
+            if len(late) >= count or end > after + timeout:
+                return end, late, rows
+            time.sleep(0.5)  # polling the recording, as above
+
     def mark(self, name: str) -> float:
         self.marks[name] = t = time.monotonic()
         return t
