@@ -27,6 +27,7 @@ from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Any
 
+from .errors import ConfigError
 from .signals import StopSignals
 from .sim import gen
 from .sim import world as worlds
@@ -407,3 +408,122 @@ def format_summary(summary: dict[str, dict[str, Any]]) -> str:
             f"coverage {s['mean_coverage']:.2f}"
         )
     return "\n".join(lines)
+
+
+@dataclass
+class Group:
+    """Bench folders taken as samples of one robot (the same worlds with other noise, ``--sample N``)."""
+
+    label: str
+    folders: list[Path]
+
+    @classmethod
+    def parse(cls, text: str) -> Group:
+        """``LABEL=DIR+DIR+...`` or ``DIR+DIR+...`` (then the folders are the label)."""
+        label, _, dirs = text.rpartition("=")
+        folders = [Path(d) for d in dirs.split("+") if d]
+        if not folders:
+            raise ConfigError("no bench folder given", entry=text)
+        return cls(label or dirs, folders)
+
+    def samples(self) -> list[list[dict[str, Any]]]:
+        """Each folder's runs; a folder without a bench's ``runs.jsonl`` is a config error."""
+        out = []
+        for folder in self.folders:
+            runs = folder / "runs.jsonl"
+            if not runs.is_file():
+                raise ConfigError("not a bench folder: it holds no runs.jsonl", file=str(folder))
+            out.append(list(load_done(runs).values()))
+        return out
+
+
+def compare(groups: list[Group]) -> list[dict[str, Any]]:
+    """Per group and system: the targets pooled over its samples, and each sample's own figures, so
+    that a difference between groups can be set against the spread within one."""
+    table = []
+    for g in groups:
+        per = [summarise(rows) for rows in g.samples()]
+        for system in sorted({s for p in per for s in p}):
+            mine = [p[system] for p in per if system in p]
+            multi = sum(s["multi_room_worlds"] for s in mine)
+            runs = sum(s["runs"] for s in mine)
+            table.append(
+                {
+                    "group": g.label,
+                    "system": system,
+                    "samples": len(mine),
+                    "runs": runs,
+                    "reached_2_rooms": sum(s["reached_2_rooms"] for s in mine),
+                    "multi_room_worlds": multi,
+                    "rooms_per_sample": [s["reached_2_rooms"] for s in mine],
+                    "multi_per_sample": [s["multi_room_worlds"] for s in mine],
+                    "runs_per_sample": [s["runs"] for s in mine],
+                    "hit_while_not_fleeing": sum(s["hit_while_not_fleeing"] for s in mine),
+                    "hits_per_sample": [s["hit_while_not_fleeing"] for s in mine],
+                    "hit_while_fleeing": sum(s["hit_while_fleeing"] for s in mine),
+                    "static_collisions": sum(s["static_collisions"] for s in mine),
+                    "longest_stall_s": max(s["longest_stall_s"] for s in mine),
+                    "mean_coverage": round(sum(s["mean_coverage"] * s["runs"] for s in mine) / max(1, runs), 3),
+                }
+            )
+    return table
+
+
+def markdown_comparison(table: list[dict[str, Any]]) -> str:
+    lines = [
+        "| group | system | samples | >= 2 rooms (multi-room worlds) | coverage | hit while not fleeing "
+        "| hit while fleeing | static collisions | longest stall |",
+        "|" + " --- |" * 9,
+    ]
+    for r in table:
+        multi = r["multi_room_worlds"]
+        rooms = f"{r['reached_2_rooms']}/{multi} ({100.0 * r['reached_2_rooms'] / max(1, multi):.0f} %)"
+        hits = f"{r['hit_while_not_fleeing']}"
+        if r["samples"] > 1:
+            rooms += ": " + ", ".join(map(str, r["rooms_per_sample"]))
+            hits += " (" + ", ".join(map(str, r["hits_per_sample"])) + ")"
+        lines.append(
+            f"| {r['group']} | `{r['system']}` | {r['samples']} | {rooms} | {100 * r['mean_coverage']:.0f} % | {hits} "
+            f"| {r['hit_while_fleeing']} | {r['static_collisions']} | {r['longest_stall_s']:.0f} s |"
+        )
+    return "\n".join(lines)
+
+
+def plot_comparison(table: list[dict[str, Any]], path: Path) -> None:
+    """Rooms and hits per group, pooled (bars) and per sample (dots): is a difference more than the
+    spread between samples of one robot?"""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    systems = sorted({r["system"] for r in table})
+    fig, axes = plt.subplots(2, len(systems), figsize=(4.5 * len(systems), 6.5), squeeze=False)
+    for col, system in enumerate(systems):
+        rows = [r for r in table if r["system"] == system]
+        x = range(len(rows))
+        for ax, what in ((axes[0][col], "rooms"), (axes[1][col], "hits")):
+            for i, r in enumerate(rows):
+                if what == "rooms":
+                    pooled = 100.0 * r["reached_2_rooms"] / max(1, r["multi_room_worlds"])
+                    dots = [
+                        100.0 * n / max(1, m) for n, m in zip(r["rooms_per_sample"], r["multi_per_sample"], strict=True)
+                    ]
+                else:
+                    pooled = 100.0 * r["hit_while_not_fleeing"] / max(1, r["runs"])
+                    dots = [
+                        100.0 * n / max(1, m) for n, m in zip(r["hits_per_sample"], r["runs_per_sample"], strict=True)
+                    ]
+                ax.bar(i, pooled, color="#88aacc")
+                ax.plot([i] * len(dots), dots, "o", color="#224466", ms=4)
+            ax.set_xticks(list(x))
+            ax.set_xticklabels([r["group"] for r in rows], rotation=30, ha="right", fontsize=8)
+            if what == "rooms":
+                ax.set_ylabel("% of multi-room worlds: a 2nd room")
+                ax.set_title(f"{system}", fontsize=10)
+            else:
+                ax.set_ylabel("hits while not fleeing per 100 runs")
+    fig.suptitle("bars: all samples pooled; dots: each sample", fontsize=9)
+    fig.tight_layout()
+    fig.savefig(path, dpi=90)
+    plt.close(fig)

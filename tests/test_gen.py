@@ -137,6 +137,23 @@ def test_a_lockstep_bench_with_latency_or_another_sample_keeps_its_runs_apart(pr
     ]
 
 
+def test_bench_results_compared_pool_their_samples_and_show_each(procs: Procs, tmp_path: Path) -> None:
+    a, b = tmp_path / "a", tmp_path / "b"
+    for out, sample in ((a, "0"), (b, "1")):
+        args = ["sim", "bench", "--systems", "level0", "--worlds", "2", "--duration", "5", "--lockstep"]
+        assert procs.run(*args, "--sample", sample, "-o", str(out)).returncode == 0
+    png = tmp_path / "cmp.png"
+    r = procs.run("sim", "compare", f"both={a}+{b}", str(a), "--plot", str(png))
+    assert r.returncode == 0, r.stderr
+    both = next(line for line in r.stdout.splitlines() if line.startswith("| both |"))
+    cells = [c.strip() for c in both.strip("|").split("|")]
+    assert cells[1:4] == ["`level0`", "2", "0/2 (0 %): 0, 0"]  # one multi-room world in each sample, pooled
+    assert any(line.startswith(f"| {a} | `level0` | 1 |") for line in r.stdout.splitlines())
+    assert png.stat().st_size > 10_000
+    r = procs.run("sim", "compare", f"x={a}+{tmp_path / 'none'}")
+    assert r.returncode == 2 and f"{tmp_path / 'none'}: not a bench folder" in r.stderr
+
+
 @pytest.mark.timeout(600)
 def test_a_small_robustness_bench_has_no_static_collision_and_no_long_stall(procs: Procs, tmp_path: Path) -> None:
     """6 generated worlds x 2 systems x 2 sim-minutes in lock step; then resumed, it runs nothing again."""

@@ -218,6 +218,28 @@ def sim_bench(
             raise typer.Exit(1)
 
 
+@sim_app.command("compare")
+@errors
+def sim_compare(
+    groups: Annotated[
+        list[str],
+        typer.Argument(help="LABEL=DIR+DIR+...: bench folders pooled as samples of one robot (DIR alone is one)."),
+    ],
+    plot: Annotated[str, typer.Option("--plot", help="Write a plot of rooms and hits per group (PNG).")] = "",
+) -> None:
+    """Set bench results side by side: each group's targets pooled over its samples (``sim bench
+    --sample N``), and each sample's own, so a difference can be told from chance."""
+    from pathlib import Path
+
+    from .. import robustness
+
+    table = robustness.compare([robustness.Group.parse(g) for g in groups])
+    typer.echo(robustness.markdown_comparison(table))
+    if plot:
+        robustness.plot_comparison(table, Path(plot))
+        typer.echo(f"plot: {plot}")
+
+
 @sim_app.command("view")
 @errors
 def sim_view(
