@@ -164,7 +164,7 @@ def test_a_seeded_chaos_run_of_two_sim_minutes_has_no_collision(procs: Procs) ->
         assert actions.count("kill") >= 10 and actions.count("pause") >= 3, r.stdout
         assert clock.items[-1][2].t - t0 >= 110  # type: ignore[attr-defined]
         assert wait_for_status_all(bus, modules, 30), "not every module came back"
-        assert collisions(bus) == 0
+        assert collisions(bus) == 0, f"a collision under this schedule:\n{r.stdout}"
     finally:
         bus.close()  # type: ignore[attr-defined]
     procs.stop(up, signal.SIGINT, timeout=30)
