@@ -184,8 +184,8 @@ def test_the_wall_hugging_robot_goes_through_doors_into_most_rooms() -> None:
 @pytest.mark.timeout(600)
 def test_the_floor_plans_issue_13_complained_of() -> None:
     """The issue's three complaints, as read here (``sim/worlds``), 10 sim-minutes as the bench runs
-    them: the wanderer run into by a cart it stood before, the wall-hugger left in its second room, the
-    wall-hugger shuttling in the first arm of an L-shaped hall. Three seeds each."""
+    them: the wanderer stood still while a cart ran into it, the wall-hugger stayed in its second room,
+    the wall-hugger shuttled in the first arm of an L-shaped hall. Three seeds each."""
     from subsume import robustness
 
     def runs(system: str, name: str) -> list[dict]:
