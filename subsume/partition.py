@@ -173,15 +173,16 @@ class Deployed:
         self, after: float, count: int, least: float, timeout: float, mark: str
     ) -> tuple[float, list[float], list[dict[str, Any]]]:
         """Observe the off-board messages the robot's mediator passes from ``after``: for at least
-        ``least`` seconds, and until ``count`` of them have (PATHPLAN falls quiet between goals, so a
-        fixed window can hold none), or ``timeout`` seconds from ``after``. Returns the window's end
+        ``least`` seconds more, and until ``count`` of them have (PATHPLAN falls quiet between goals, so
+        a fixed window can hold none), or ``timeout`` seconds from now. Returns the window's end
         (marked ``mark``), how late each message came, and the recording."""
-        time.sleep(max(0.0, after + least - time.monotonic()))  # the window's least length: a span, not an event
+        start = time.monotonic()
+        time.sleep(least)  # the window's least length: a span, not an event
         while True:
             end = self.mark(mark)
             rows = self.rows()
             late = lateness(self, rows, after, end)
-            if len(late) >= count or end > after + timeout:
+            if len(late) >= count or end > start + timeout:
                 return end, late, rows
             time.sleep(0.5)  # polling the recording, as above
 

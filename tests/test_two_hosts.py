@@ -107,10 +107,9 @@ def test_a_slow_and_a_late_link_leave_level_0_untouched(hosts: partition.Deploye
     d.restart_offboard("late")
     t2 = d.mark("late")
     d.wait_holder(t2, "avoid.attract", {"pathplan"}, 90)  # level 2 steers over the late link
-    held = time.monotonic()
-    # a window of control over the late link, observed in the recording: at least 5 s, until ten
-    # off-board messages have crossed it
-    t3, late, rows = d.wait_lateness(held, count=10, least=5.0, timeout=60.0, mark="late end")
+    # a window of control over the late link, observed in the recording from its start: 5 s more at
+    # least, until ten off-board messages have crossed it
+    t3, late, rows = d.wait_lateness(t2, count=10, least=5.0, timeout=60.0, mark="late end")
     assert late and min(late) >= 0.07, f"messages over a 50 ms-each-way link came {late} s late"
     for name, a, b in (("slow", t0, t1), ("late", t2, t3)):
         beats = sorted(r["t"] for r in rows if r["k"] == "beat" and r["proc"] == "feelforce" and a <= r["t"] <= b)
