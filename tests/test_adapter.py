@@ -49,7 +49,7 @@ def test_commands_are_clamped_and_bad_ones_rejected(router: Procs, bus: Bus) -> 
             msgpack.packb(["velocity", "forward", 10**6 + 1, 0.0, 3, float("inf"), 0.0]),
             b"\xc1",
         ):
-            bus.put(FWD, bad)
+            bus.put(FWD, bad, block=True)  # each must arrive to be counted
         assert wait_for_status(bus, "robot", lambda s: s.counters["drops"] >= 3 and s.counters["clamped"] >= 1)
     finally:
         d.halt.set()
@@ -67,10 +67,10 @@ def test_estop_and_zero_on_shutdown(router: Procs, bus: Bus) -> None:
     d.start()
     try:
         assert motors.wait(lambda items: any(m.v == 0.3 for _, _, m in items))  # type: ignore[attr-defined]
-        bus.put(keys.estop("robot"), encode(EStop(True), Header("test", 0, 0.0)))
+        bus.put(keys.estop("robot"), encode(EStop(True), Header("test", 0, 0.0)), block=True)
         n = len(motors.items)
         assert motors.wait(lambda items: len(items) > n + 5 and all(m.v == 0 for _, _, m in items[-5:]))  # type: ignore[attr-defined]
-        bus.put(keys.estop("robot"), encode(EStop(False), Header("test", 1, 0.0)))
+        bus.put(keys.estop("robot"), encode(EStop(False), Header("test", 1, 0.0)), block=True)
         n = len(motors.items)
         assert motors.wait(lambda items: any(m.v == 0.3 for _, _, m in items[n:]))  # type: ignore[attr-defined]
         # a readable message of another kind is not an e-stop: a counted drop, the robot drives on;

@@ -206,7 +206,7 @@ def test_adapter_counts_garbage_from_the_device_and_the_bus(rig: Rig, router: Pr
     bus.subscribe(MOTORS, motors)
     drive_until_applied(bus, motors, 0.05)
     for bad in (b"\xc1", msgpack.packb(["velocity", "x", 1, 0.0, 0, math.inf, 0.0]), b"\x00" * 70000):
-        bus.put(FWD, bad)
+        bus.put(FWD, bad, block=True)  # each must arrive to be counted: DROP congestion may lose one
     assert wait_for_status(bus, "robot", lambda s: s.counters["drops"] >= 3)
     if rig.device_garbage is not None:
         rig.device_garbage()

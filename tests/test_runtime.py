@@ -59,7 +59,7 @@ def test_a_module_process_steps_on_input_and_honours_inhibit_and_reset(router: P
     h = out.msgs()[0]
     assert isinstance(h, Heading) and abs(h.angle + 1.5708) < 1e-3
     # inhibit for 1 s: no output however much input
-    bus.put(keys.control("robot", "runaway", "inhibit"), encode(Signal(1.0), Header("test", 0, 0.0)))
+    bus.put(keys.control("robot", "runaway", "inhibit"), encode(Signal(1.0), Header("test", 0, 0.0)), block=True)
     assert wait_for_status(bus, "runaway", lambda s: s.state.startswith("inhibited"))
     deadline = time.monotonic() + 0.6
     n0 = len(out.items)
@@ -71,7 +71,7 @@ def test_a_module_process_steps_on_input_and_honours_inhibit_and_reset(router: P
     assert len(out.items) - n0 <= 3
     assert wait_for_status(bus, "runaway", lambda s: s.counters["inhibited"] > 5)
     # reset: back to nil
-    bus.put(keys.control("robot", "runaway", "reset"), encode(Signal(0.0), Header("test", 1, 0.0)))
+    bus.put(keys.control("robot", "runaway", "reset"), encode(Signal(0.0), Header("test", 1, 0.0)), block=True)
     assert wait_for_status(bus, "runaway", lambda s: s.counters["resets"] >= 1)
     assert p.poll() is None
 
@@ -107,7 +107,7 @@ def test_input_before_the_first_sim_clock_tick_waits_in_its_register(router: Pro
     assert last.state == "waiting-clock"  # type: ignore[attr-defined]
     assert last.counters["steps"] == 0  # type: ignore[attr-defined]
     assert out.items == []
-    bus.put(keys.clock("robot"), encode(Clock(1.0, 1.0), Header("sim", 0, 1.0)))
+    bus.put(keys.clock("robot"), encode(Clock(1.0, 1.0), Header("sim", 0, 1.0)), block=True)
     assert out.wait(lambda items: len(items) >= 1, 5)
     first = out.msgs()[0]
     assert isinstance(first, Heading) and abs(abs(first.angle) - math.pi) < 1e-3
