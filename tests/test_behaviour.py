@@ -200,8 +200,8 @@ def test_the_floor_plans_issue_13_complained_of() -> None:
     row = runs("doors", "rooms-in-a-row")
     assert all(len(r["rooms_visited"]) >= 2 for r in row) and sum("third" in r["rooms_visited"] for r in row) >= 2
     hall = runs("doors", "l-hall")
-    assert all("room-a" in r["rooms_visited"] for r in hall)
-    assert any("room-b" in r["rooms_visited"] for r in hall), "never followed the wall round the bend"
+    assert all(len(r["rooms_visited"]) >= 2 for r in hall)  # out of the hall, through a door
+    assert sum("room-b" in r["rooms_visited"] for r in hall) >= 2, "seldom followed the wall round the bend"
 
 
 def test_wall_robot_degrades_kill_doors_then_wall() -> None:

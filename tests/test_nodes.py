@@ -218,6 +218,22 @@ def test_door_sees_a_long_return_flanked_by_short_ones_abeam_only() -> None:
     assert s.step(2, sonar=ring(3.0, s8=6.0, s7=2.5, s9=2.5)) == {}  # too far: the jambs fill the beam
 
 
+def test_door_does_not_report_a_door_just_gone_through() -> None:
+    """Told the robot reached the door it sought, DOOR keeps where it was (odometry frame): seen again
+    from elsewhere it is not reported until ``forget`` has passed; another door is."""
+    from subsume.bus.messages import Signal
+
+    s = Script(load_node("door")(forget=100.0, same=1.0))
+    door = ring(3.0, s8=6.0, s7=1.0, s9=1.1)  # abeam right (-105°), 1.05 m off
+    assert "door" in s.step(0, odometry=odo(), sonar=door)
+    s.step(5, odometry=odo(x=0.3, y=-1.5), passed=Signal(1.0))  # SEEK reached it
+    # out again, and seen from the other side of the doorway: the same place
+    assert s.step(30, odometry=odo(x=-0.27, y=-2.06, th=math.radians(195)), sonar=door) == {}
+    assert s.m.state == "gone-through"
+    assert "door" in s.step(40, odometry=odo(x=4.0), sonar=door)  # another door, 4 m on
+    assert "door" in s.step(106, odometry=odo(), sonar=door)  # forgotten: a door again
+
+
 def test_whenlook_looks_once_per_idle_spell() -> None:
     s = Script(load_node("whenlook")(idle=2.0, patience=1.0))
     assert s.step(0, busy=Busy(False)) == {}
