@@ -464,6 +464,7 @@ def compare(groups: list[Group]) -> list[dict[str, Any]]:
                     "static_collisions": sum(s["static_collisions"] for s in mine),
                     "longest_stall_s": max(s["longest_stall_s"] for s in mine),
                     "mean_coverage": round(sum(s["mean_coverage"] * s["runs"] for s in mine) / max(1, runs), 3),
+                    "coverage_per_sample": [s["mean_coverage"] for s in mine],
                 }
             )
     return table
@@ -479,50 +480,60 @@ def markdown_comparison(table: list[dict[str, Any]]) -> str:
         multi = r["multi_room_worlds"]
         rooms = f"{r['reached_2_rooms']}/{multi} ({100.0 * r['reached_2_rooms'] / max(1, multi):.0f} %)"
         hits = f"{r['hit_while_not_fleeing']}"
+        coverage = f"{100 * r['mean_coverage']:.0f} %"
         if r["samples"] > 1:
             rooms += ": " + ", ".join(map(str, r["rooms_per_sample"]))
             hits += " (" + ", ".join(map(str, r["hits_per_sample"])) + ")"
+            coverage += ": " + ", ".join(f"{100 * c:.0f}" for c in r["coverage_per_sample"])
         lines.append(
-            f"| {r['group']} | `{r['system']}` | {r['samples']} | {rooms} | {100 * r['mean_coverage']:.0f} % | {hits} "
+            f"| {r['group']} | `{r['system']}` | {r['samples']} | {rooms} | {coverage} | {hits} "
             f"| {r['hit_while_fleeing']} | {r['static_collisions']} | {r['longest_stall_s']:.0f} s |"
         )
     return "\n".join(lines)
 
 
+def _percent(n: float, of: float) -> float:
+    return 100.0 * n / max(1, of)
+
+
+#: what ``plot_comparison`` draws, a row each: label, the pooled figure, each sample's
+Row = dict[str, Any]
+_COMPARED: list[tuple[str, Callable[[Row], float], Callable[[Row], list[float]]]] = [
+    (
+        "% of multi-room worlds: a 2nd room",
+        lambda r: _percent(r["reached_2_rooms"], r["multi_room_worlds"]),
+        lambda r: [_percent(n, m) for n, m in zip(r["rooms_per_sample"], r["multi_per_sample"], strict=True)],
+    ),
+    ("mean coverage, %", lambda r: 100.0 * r["mean_coverage"], lambda r: [100.0 * c for c in r["coverage_per_sample"]]),
+    (
+        "hits while not fleeing per 100 runs",
+        lambda r: _percent(r["hit_while_not_fleeing"], r["runs"]),
+        lambda r: [_percent(n, m) for n, m in zip(r["hits_per_sample"], r["runs_per_sample"], strict=True)],
+    ),
+]
+
+
 def plot_comparison(table: list[dict[str, Any]], path: Path) -> None:
-    """Rooms and hits per group, pooled (bars) and per sample (dots): is a difference more than the
-    spread between samples of one robot?"""
+    """Rooms, coverage and hits per group, pooled (bars) and per sample (dots): is a difference more
+    than the spread between samples of one robot?"""
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
     systems = sorted({r["system"] for r in table})
-    fig, axes = plt.subplots(2, len(systems), figsize=(4.5 * len(systems), 6.5), squeeze=False)
+    fig, axes = plt.subplots(len(_COMPARED), len(systems), figsize=(4.5 * len(systems), 9.0), squeeze=False)
     for col, system in enumerate(systems):
         rows = [r for r in table if r["system"] == system]
-        x = range(len(rows))
-        for ax, what in ((axes[0][col], "rooms"), (axes[1][col], "hits")):
+        for (label, pooled, dots), ax in zip(_COMPARED, (axes[k][col] for k in range(len(_COMPARED))), strict=True):
             for i, r in enumerate(rows):
-                if what == "rooms":
-                    pooled = 100.0 * r["reached_2_rooms"] / max(1, r["multi_room_worlds"])
-                    dots = [
-                        100.0 * n / max(1, m) for n, m in zip(r["rooms_per_sample"], r["multi_per_sample"], strict=True)
-                    ]
-                else:
-                    pooled = 100.0 * r["hit_while_not_fleeing"] / max(1, r["runs"])
-                    dots = [
-                        100.0 * n / max(1, m) for n, m in zip(r["hits_per_sample"], r["runs_per_sample"], strict=True)
-                    ]
-                ax.bar(i, pooled, color="#88aacc")
-                ax.plot([i] * len(dots), dots, "o", color="#224466", ms=4)
-            ax.set_xticks(list(x))
+                ax.bar(i, pooled(r), color="#88aacc")
+                ds = dots(r)
+                ax.plot([i] * len(ds), ds, "o", color="#224466", ms=4)
+            ax.set_xticks(list(range(len(rows))))
             ax.set_xticklabels([r["group"] for r in rows], rotation=30, ha="right", fontsize=8)
-            if what == "rooms":
-                ax.set_ylabel("% of multi-room worlds: a 2nd room")
-                ax.set_title(f"{system}", fontsize=10)
-            else:
-                ax.set_ylabel("hits while not fleeing per 100 runs")
+            ax.set_ylabel(label, fontsize=8)
+        axes[0][col].set_title(f"{system}", fontsize=10)
     fig.suptitle("bars: all samples pooled; dots: each sample", fontsize=9)
     fig.tight_layout()
     fig.savefig(path, dpi=90)

@@ -148,6 +148,8 @@ def test_bench_results_compared_pool_their_samples_and_show_each(procs: Procs, t
     both = next(line for line in r.stdout.splitlines() if line.startswith("| both |"))
     cells = [c.strip() for c in both.strip("|").split("|")]
     assert cells[1:4] == ["`level0`", "2", "0/2 (0 %): 0, 0"]  # one multi-room world in each sample, pooled
+    pooled, each = cells[4].split(" %: ")  # coverage: pooled, then each sample's
+    assert float(pooled) >= 0 and len(each.split(", ")) == 2
     assert any(line.startswith(f"| {a} | `level0` | 1 |") for line in r.stdout.splitlines())
     assert png.stat().st_size > 10_000
     r = procs.run("sim", "compare", f"x={a}+{tmp_path / 'none'}")
