@@ -496,8 +496,9 @@ def _percent(n: float, of: float) -> float:
     return 100.0 * n / max(1, of)
 
 
-#: what ``plot_comparison`` draws, a row each: label, the pooled figure, each sample's
 Row = dict[str, Any]
+
+#: what ``plot_comparison`` draws, a row each: label, the pooled figure, each sample's
 _COMPARED: list[tuple[str, Callable[[Row], float], Callable[[Row], list[float]]]] = [
     (
         "% of multi-room worlds: a 2nd room",

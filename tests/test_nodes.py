@@ -6,7 +6,20 @@ import math
 
 import pytest
 
-from subsume.bus.messages import Busy, Distance, Force, Goal, Halt, Header, Heading, Message, Motion, Odometry, Sonar
+from subsume.bus.messages import (
+    Busy,
+    Distance,
+    Force,
+    Goal,
+    Halt,
+    Header,
+    Heading,
+    Message,
+    Motion,
+    Odometry,
+    Signal,
+    Sonar,
+)
 from subsume.errors import ConfigError, PortError
 from subsume.nodes import load_node
 from subsume.nodes.module import NIL, Module, Ports, wrap_angle
@@ -221,8 +234,6 @@ def test_door_sees_a_long_return_flanked_by_short_ones_abeam_only() -> None:
 def test_door_does_not_report_a_door_just_gone_through() -> None:
     """Told the robot reached the door it sought, DOOR keeps where it was (odometry frame): seen again
     from elsewhere it is not reported until ``forget`` has passed; another door is."""
-    from subsume.bus.messages import Signal
-
     s = Script(load_node("door")(forget=100.0, same=1.0))
     door = ring(3.0, s8=6.0, s7=1.0, s9=1.1)  # abeam right (-105°), 1.05 m off
     assert "door" in s.step(0, odometry=odo(), sonar=door)
