@@ -470,6 +470,10 @@ def compare(groups: list[Group]) -> list[dict[str, Any]]:
     return table
 
 
+def _percent(n: float, of: float) -> float:
+    return 100.0 * n / max(1, of)
+
+
 def markdown_comparison(table: list[dict[str, Any]]) -> str:
     lines = [
         "| group | system | samples | >= 2 rooms (multi-room worlds) | coverage | hit while not fleeing "
@@ -478,7 +482,7 @@ def markdown_comparison(table: list[dict[str, Any]]) -> str:
     ]
     for r in table:
         multi = r["multi_room_worlds"]
-        rooms = f"{r['reached_2_rooms']}/{multi} ({100.0 * r['reached_2_rooms'] / max(1, multi):.0f} %)"
+        rooms = f"{r['reached_2_rooms']}/{multi} ({_percent(r['reached_2_rooms'], multi):.0f} %)"
         hits = f"{r['hit_while_not_fleeing']}"
         coverage = f"{100 * r['mean_coverage']:.0f} %"
         if r["samples"] > 1:
@@ -490,10 +494,6 @@ def markdown_comparison(table: list[dict[str, Any]]) -> str:
             f"| {r['hit_while_fleeing']} | {r['static_collisions']} | {r['longest_stall_s']:.0f} s |"
         )
     return "\n".join(lines)
-
-
-def _percent(n: float, of: float) -> float:
-    return 100.0 * n / max(1, of)
 
 
 Row = dict[str, Any]
@@ -526,7 +526,7 @@ def plot_comparison(table: list[dict[str, Any]], path: Path) -> None:
     fig, axes = plt.subplots(len(_COMPARED), len(systems), figsize=(4.5 * len(systems), 9.0), squeeze=False)
     for col, system in enumerate(systems):
         rows = [r for r in table if r["system"] == system]
-        for (label, pooled, dots), ax in zip(_COMPARED, (axes[k][col] for k in range(len(_COMPARED))), strict=True):
+        for (label, pooled, dots), ax in zip(_COMPARED, axes[:, col], strict=True):
             for i, r in enumerate(rows):
                 ax.bar(i, pooled(r), color="#88aacc")
                 ds = dots(r)

@@ -225,7 +225,7 @@ def sim_compare(
         list[str],
         typer.Argument(help="LABEL=DIR+DIR+...: bench folders pooled as samples of one robot (DIR alone is one)."),
     ],
-    plot: Annotated[str, typer.Option("--plot", help="Write a plot of rooms and hits per group (PNG).")] = "",
+    plot: Annotated[str, typer.Option("--plot", help="Write a plot of rooms, coverage and hits per group (PNG).")] = "",
 ) -> None:
     """Set bench results side by side: each group's targets pooled over its samples (``sim bench
     --sample N``), and each sample's own, so a difference can be told from chance."""
