@@ -17,16 +17,35 @@ force to its goal) get the robot out of its way before it is close, not after. W
   than ``across_approach`` counts (a robot bending in to hold a wall swayed on its own echo);
 - not the oblique ones (45° off the path): there the change of a still surface's range depends on
   the angle of the surface, and the robot's motion cannot be taken out of it.
+
+Caught between two things coming from opposite sides (a corridor with people both ways), their pushes
+cancel, and the nearer one's sends the robot towards the other: there is no way out along their line.
+Then the way out is across it, and it must be taken early, for a step aside takes a turn and half a
+metre: the pair pushes square to their line, to the side with more room, felt where they will be
+``pincer_lookahead`` seconds from now; the side is kept while the pincer lasts. One of the two may be
+keeping up with a robot fleeing from it, which no beam sees closing: behind a robot on the move a
+still thing falls back as fast as it drives, so one that does not is coming too.
 """
 
 from __future__ import annotations
 
+import itertools
 import math
 from collections import deque
 from dataclasses import dataclass
+from typing import NamedTuple
 
 from ..bus.messages import Force, Odometry, Sonar
 from .module import Module, Outputs, Ports, wrap_angle
+
+
+class Judged(NamedTuple):
+    """What a window of sonar frames says of each echo: its speed towards the robot where it is coming
+    (0 elsewhere), the speed of something keeping up behind, and whether the robot hardly turned."""
+
+    coming: list[float]
+    following: list[float]
+    steady: bool
 
 
 class Feelforce(Module):
@@ -47,24 +66,36 @@ class Feelforce(Module):
         across: float = 0.3  # and those this square to it (a mover from the side); the oblique ones are not
         across_near: float = 1.0  # square to the path, only echoes nearer than this [m]
         across_approach: float = 0.2  # closing faster than this [m/s]: steering towards a wall closes slower
+        pincer: float = 120.0  # two approaching echoes this far apart [degrees] close from opposite sides
+        pincer_lookahead: float = 3.0  # a pincer is felt where its jaws will be this much later [s]
+        pincer_near: float = 1.5  # both jaws of a pincer nearer than this [m]
+        follow_moved: float = 0.1  # something keeping up is judged when the robot drove this far [m]
+        follow_spread: float = 0.15  # and both beams of the end it drove away from see it this alike [m]
+        pincer_turn: float = 0.1  # and judged over a window in which the robot turned less than this [rad]
+        pincer_persist: float = 0.15  # a pincer seen this long [s] (gaps up to ``pincer_gap``) is acted on
+        pincer_gap: float = 0.1
+        pincer_hold: float = 1.0  # and its push kept this long after it was last seen [s]
 
     def reset(self) -> None:
         super().reset()
         self.past: deque[tuple[float, tuple[float, ...], Odometry | None]] = deque()
+        self.seen: tuple[float, float] | None = None  # a pincer seen since, and last
+        self.aside: tuple[float, float, float] | None = None  # the side stepped to (odometry frame), how hard, when
 
-    def closing(self, ring: Sonar, odo: Odometry | None, now: float) -> list[float]:
-        """Each echo's own speed towards the robot, the robot's motion taken out [m/s] (0 where not judged)."""
+    def judge(self, ring: Sonar, odo: Odometry | None, now: float) -> Judged:
+        """Each echo's own speed towards the robot over the last ``window``, the robot's motion taken out."""
         n = len(ring.ranges)
-        out = [0.0] * n
+        out, following = [0.0] * n, [0.0] * n
         self.past.append((now, ring.ranges, odo))
         while len(self.past) > 1 and now - self.past[1][0] >= self.p.window:
             self.past.popleft()
         t0, old, odo0 = self.past[0]
         dt = now - t0
         if odo is None or odo0 is None or dt < self.p.window / 2 or len(old) != n:
-            return out
-        if abs(wrap_angle(odo.theta - odo0.theta)) > 0.15:
-            return out  # the beams swept round: their ranges are of other things
+            return Judged(out, following, False)
+        turned = abs(wrap_angle(odo.theta - odo0.theta))
+        if turned > 0.15:
+            return Judged(out, following, False)  # the beams swept round: their ranges are of other things
         moved = (odo.x - odo0.x) * math.cos(odo0.theta) + (odo.y - odo0.y) * math.sin(odo0.theta)
         moving = math.hypot(odo.x - odo0.x, odo.y - odo0.y) > self.p.still
         for i, (d, d0) in enumerate(zip(ring.ranges, old, strict=True)):
@@ -80,14 +111,37 @@ class Feelforce(Module):
             c = (d0 - d - (towards if moving and towards > 0 else 0.0)) / dt
             if (self.p.across_approach if square else self.p.approach) < c < self.p.jump:
                 out[i] = c
-        return out
+        if abs(moved) >= self.p.follow_moved:
+            self.followers(ring, old, moved, dt, following)
+        return Judged(out, following, turned <= self.p.pincer_turn)
+
+    def followers(self, ring: Sonar, old: tuple[float, ...], moved: float, dt: float, out: list[float]) -> None:
+        """Something keeping up with the robot at the end it drives away from, into ``out``: both beams
+        of that end see it, at ranges alike (a wall alongside is in one of them only), and its range
+        shrank, or grew by less than half what a still thing's would (straight behind, that is the
+        distance driven)."""
+        n = len(ring.ranges)
+        end = [
+            i for i in range(n) if -math.cos(ring.angle0 + i * 2 * math.pi / n) * math.copysign(1, moved) >= self.p.axis
+        ]
+        ranges = [ring.ranges[i] for i in end]
+        if len(end) != 2 or max(ranges) >= self.p.pincer_near or max(ranges) - min(ranges) > self.p.follow_spread:
+            return
+        keeps = [
+            (old[i] - ring.ranges[i] + abs(moved) * abs(math.cos(ring.angle0 + i * 2 * math.pi / n))) / dt for i in end
+        ]
+        if min(keeps) > abs(moved) / dt / 2 and max(keeps) < self.p.jump:
+            for i, k in zip(end, keeps, strict=True):
+                out[i] = k
 
     def step(self, ports: Ports, now: float) -> Outputs:
         ring = ports.get("sonar", Sonar)
         if ring is None or not ports.new("sonar"):
             return {}
         n = len(ring.ranges)
-        closing = self.closing(ring, ports.get("odometry", Odometry), now) if self.p.lookahead > 0 else [0.0] * n
+        odo = ports.get("odometry", Odometry)
+        judged = self.judge(ring, odo, now) if self.p.lookahead > 0 else Judged([0.0] * n, [0.0] * n, False)
+        closing = judged.coming
         fx = fy = 0.0
         for i, d in enumerate(ring.ranges):
             if d >= ring.max_range:
@@ -98,4 +152,58 @@ class Feelforce(Module):
             fx -= f * math.cos(a)
             fy -= f * math.sin(a)
         self.state = "approached" if any(closing) else "feeling"
+        push = self.pincer_push(ring, judged, odo, now)
+        if push is not None:
+            fx, fy = fx + push[0], fy + push[1]
+            self.state = "pinched"
         return {"force": Force(fx, fy)}
+
+    def pincer_push(self, ring: Sonar, judged: Judged, odo: Odometry | None, now: float) -> tuple[float, float] | None:
+        """The push square to the line of two things closing from opposite sides, or None.
+
+        One jaw is coming, the other coming too or keeping up; both within ``pincer_near``, judged while
+        the robot hardly turned (a turning robot's beams sweep across surfaces). A pincer is acted on
+        once it has been seen for ``pincer_persist`` (one frame's two echoes are not yet two things);
+        the push, and its side, are then kept in the odometry frame for ``pincer_hold``, through the
+        frames in which the robot turns aside and its echoes cannot be judged."""
+        n = len(ring.ranges)
+        jaw = [
+            (ring.angle0 + i * 2 * math.pi / n, ring.ranges[i], max(c, k), c > 0)
+            for i, (c, k) in enumerate(zip(judged.coming, judged.following, strict=True))
+            if (c > 0 or k > 0) and ring.ranges[i] < self.p.pincer_near and judged.steady
+        ]
+        jaws, felt = None, 0.0
+        for (a1, d1, c1, k1), (a2, d2, c2, k2) in itertools.combinations(jaw, 2):
+            if not (k1 or k2) or abs(wrap_angle(a1 - a2)) < math.radians(self.p.pincer):
+                continue
+            f = sum(
+                self.p.gain / max(d - c * self.p.pincer_lookahead, self.p.floor) ** 2 for d, c in ((d1, c1), (d2, c2))
+            )
+            if f > felt:
+                jaws, felt = (a1, a2), f
+        if jaws is not None:
+            since = self.seen[0] if self.seen is not None and now - self.seen[1] <= self.p.pincer_gap else now
+            self.seen = (since, now)
+        if jaws is not None and now - since >= self.p.pincer_persist and odo is not None:
+            # square to the line through the two: the bisector of one and the opposite of the other, turned
+            line = math.atan2(math.sin(jaws[0]) - math.sin(jaws[1]), math.cos(jaws[0]) - math.cos(jaws[1]))
+            sides = (wrap_angle(line + math.pi / 2), wrap_angle(line - math.pi / 2))
+            if self.aside is not None and now - self.aside[2] <= self.p.pincer_hold:
+                held = self.aside[0]
+                side = min(sides, key=lambda a: abs(wrap_angle(a + odo.theta - held)))
+            else:
+                side = max(sides, key=lambda a: self.room(ring, a))
+            self.aside = (wrap_angle(side + odo.theta), felt, now)
+        if self.aside is None or odo is None or now - self.aside[2] > self.p.pincer_hold:
+            return None
+        side, felt = self.aside[0] - odo.theta, self.aside[1]
+        return (felt * math.cos(side), felt * math.sin(side))
+
+    def room(self, ring: Sonar, angle: float) -> float:
+        """How much floor the sonars facing ``angle`` (within 60°) see, each echo up to ``near``."""
+        n = len(ring.ranges)
+        return sum(
+            min(d, self.p.near)
+            for i, d in enumerate(ring.ranges)
+            if math.cos(ring.angle0 + i * 2 * math.pi / n - angle) > 0.5
+        )

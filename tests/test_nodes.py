@@ -380,6 +380,51 @@ def test_freespace_prefers_the_long_return_that_leads_somewhere_new() -> None:
     assert isinstance(out, Goal) and out.angle == pytest.approx(wrap_angle(A0 + math.pi)) and out.distance == 4.0
 
 
+def test_feelforce_caught_between_two_things_coming_pushes_aside_to_the_side_with_more_room() -> None:
+    def feel(behind: float, frames: int = 11, **params: float) -> tuple[Force, str]:
+        ff = Script(load_node("feelforce")(**params))
+        f = Force(0.0, 0.0)
+        for k in range(frames):  # at 20 Hz: one coming head-on at 0.3 m/s, one from behind at ``behind``
+            t = k * 0.05
+            ahead, back = 1.4 - 0.3 * t, 1.2 - behind * t
+            # a wall 0.8 m off on the left (75° and 105°), open floor on the right
+            sonar = ring(s0=ahead, s11=ahead, s5=back, s6=back, s2=0.8, s3=0.8)
+            f = ff.step(t, sonar=sonar, odometry=odo())["force"]  # type: ignore[assignment]
+        return f, ff.m.state
+
+    f, state = feel(behind=0.3)
+    assert state == "pinched" and f.y < -2 * abs(f.x), "square to their line, to the right, where the room is"
+    plain, state = feel(behind=0.3, pincer=181.0)  # no pincer: the wall's push is all there is aside
+    assert state == "approached" and f.y < 5 * plain.y < 0
+    assert feel(behind=0.0)[1] == "approached", "a post behind is no jaw"
+    assert feel(behind=0.3, frames=8)[1] == "approached", "two echoes for a moment are not yet a pincer"
+
+    # driving away from something that keeps up: a still thing behind falls back at the robot's speed
+    def drive(behind: float, s5: float) -> str:
+        ff = Script(load_node("feelforce")())
+        for k in range(15):
+            t = k * 0.05
+            ahead = 1.4 - 0.6 * t  # coming head-on at 0.3 m/s, the robot driving at it at 0.3 m/s
+            sonar = ring(s0=ahead, s11=ahead, s5=s5 - behind * t, s6=1.0 - behind * t, s2=0.8, s3=0.8)
+            ff.step(t, sonar=sonar, odometry=odo(x=0.3 * t, s=0.3 * t))
+        return ff.m.state
+
+    assert drive(behind=0.0, s5=1.0) == "pinched", "one keeping its range behind is coming at the robot's speed"
+    assert drive(behind=-0.3, s5=1.0) == "approached", "a post falling behind is not"
+    assert drive(behind=0.0, s5=3.0) == "approached", "nor a wall alongside, seen by one of the two beams behind"
+    # the side taken is kept, in the odometry frame, a while after the jaws are no longer judged (the
+    # robot turned 0.5 rad left towards the way out: the push still points where it did)
+    ff = Script(load_node("feelforce")())
+    for k in range(11):
+        t = k * 0.05
+        ff.step(t, sonar=ring(s0=1.4 - 0.3 * t, s5=1.2 - 0.3 * t, s2=0.8, s3=0.8), odometry=odo())
+    turned = ff.step(0.9, sonar=ring(), odometry=odo(th=0.5))["force"]
+    assert ff.m.state == "pinched"
+    assert math.atan2(turned.y, turned.x) == pytest.approx(-math.pi / 2 - 0.5, abs=0.05)  # type: ignore[attr-defined]
+    ff.step(1.7, sonar=ring(), odometry=odo(th=0.5))
+    assert ff.m.state == "feeling", "and let go when the pincer has not been seen for pincer_hold"
+
+
 def test_feelforce_feels_an_approaching_echo_where_it_will_be_but_not_its_own_motion() -> None:
     def feel(ff: Script, moving: bool) -> list[float]:
         out = []
