@@ -167,11 +167,13 @@ class Feelforce(Module):
         the push, and its side, are then kept in the odometry frame for ``pincer_hold``, through the
         frames in which the robot turns aside and its echoes cannot be judged."""
         n = len(ring.ranges)
-        jaw = [
+        jaw = [  # (bearing, range, speed, whether coming rather than keeping up)
             (ring.angle0 + i * 2 * math.pi / n, ring.ranges[i], max(c, k), c > 0)
             for i, (c, k) in enumerate(zip(judged.coming, judged.following, strict=True))
-            if (c > 0 or k > 0) and ring.ranges[i] < self.p.pincer_near and judged.steady
+            if (c > 0 or k > 0) and ring.ranges[i] < self.p.pincer_near
         ]
+        if not judged.steady:
+            jaw = []
         jaws, felt = None, 0.0
         for (a1, d1, c1, k1), (a2, d2, c2, k2) in itertools.combinations(jaw, 2):
             if not (k1 or k2) or abs(wrap_angle(a1 - a2)) < math.radians(self.p.pincer):
