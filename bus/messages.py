@@ -350,6 +350,10 @@ class Sonar(Message):
     max_range: float = rng(0.0, 100.0)
     angle0: float = rng(-PI, PI)
 
+    def bearing(self, i: int) -> float:
+        """Where sonar ``i`` points, in the robot frame [rad] (not wrapped)."""
+        return self.angle0 + i * 2 * math.pi / len(self.ranges)
+
 
 @message("odometry")
 class Odometry(Message):

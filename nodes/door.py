@@ -61,7 +61,7 @@ class Door(Module):
         n = len(r)
         best = None
         for i in range(n):
-            a = wrap_angle(ring.angle0 + i * 2 * math.pi / n)
+            a = wrap_angle(ring.bearing(i))
             if abs(abs(a) - math.pi / 2) > math.radians(self.p.lateral):
                 continue  # along a corridor the pattern shows fore and aft: not a door
             left, right = r[(i - 1) % n], r[(i + 1) % n]

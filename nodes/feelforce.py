@@ -101,7 +101,7 @@ class Feelforce(Module):
         for i, (d, d0) in enumerate(zip(ring.ranges, old, strict=True)):
             if d >= min(self.p.near, ring.max_range) or d0 >= ring.max_range:
                 continue
-            cos_a = math.cos(ring.angle0 + i * 2 * math.pi / n)
+            cos_a = math.cos(ring.bearing(i))
             if moving and self.p.across < abs(cos_a) < self.p.axis:
                 continue  # oblique to the path: its own motion changes the range by an unknown amount
             square = moving and abs(cos_a) <= self.p.across
@@ -121,15 +121,11 @@ class Feelforce(Module):
         shrank, or grew by less than half what a still thing's would (straight behind, that is the
         distance driven)."""
         n = len(ring.ranges)
-        end = [
-            i for i in range(n) if -math.cos(ring.angle0 + i * 2 * math.pi / n) * math.copysign(1, moved) >= self.p.axis
-        ]
+        end = [i for i in range(n) if -math.cos(ring.bearing(i)) * math.copysign(1, moved) >= self.p.axis]
         ranges = [ring.ranges[i] for i in end]
         if len(end) != 2 or max(ranges) >= self.p.pincer_near or max(ranges) - min(ranges) > self.p.follow_spread:
             return
-        keeps = [
-            (old[i] - ring.ranges[i] + abs(moved) * abs(math.cos(ring.angle0 + i * 2 * math.pi / n))) / dt for i in end
-        ]
+        keeps = [(old[i] - ring.ranges[i] + abs(moved) * abs(math.cos(ring.bearing(i)))) / dt for i in end]
         if min(keeps) > abs(moved) / dt / 2 and max(keeps) < self.p.jump:
             for i, k in zip(end, keeps, strict=True):
                 out[i] = k
@@ -147,7 +143,7 @@ class Feelforce(Module):
             if d >= ring.max_range:
                 continue  # no echo: nothing there
             d -= closing[i] * self.p.lookahead
-            a = ring.angle0 + i * 2 * math.pi / n
+            a = ring.bearing(i)
             f = self.p.gain / max(d, self.p.floor) ** 2
             fx -= f * math.cos(a)
             fy -= f * math.sin(a)
@@ -166,14 +162,15 @@ class Feelforce(Module):
         once it has been seen for ``pincer_persist`` (one frame's two echoes are not yet two things);
         the push, and its side, are then kept in the odometry frame for ``pincer_hold``, through the
         frames in which the robot turns aside and its echoes cannot be judged."""
-        n = len(ring.ranges)
-        jaw = [  # (bearing, range, speed, whether coming rather than keeping up)
-            (ring.angle0 + i * 2 * math.pi / n, ring.ranges[i], max(c, k), c > 0)
-            for i, (c, k) in enumerate(zip(judged.coming, judged.following, strict=True))
-            if (c > 0 or k > 0) and ring.ranges[i] < self.p.pincer_near
-        ]
-        if not judged.steady:
-            jaw = []
+        jaw = (  # (bearing, range, speed, whether coming rather than keeping up)
+            [
+                (ring.bearing(i), ring.ranges[i], max(c, k), c > 0)
+                for i, (c, k) in enumerate(zip(judged.coming, judged.following, strict=True))
+                if (c > 0 or k > 0) and ring.ranges[i] < self.p.pincer_near
+            ]
+            if judged.steady
+            else []
+        )
         jaws, felt = None, 0.0
         for (a1, d1, c1, k1), (a2, d2, c2, k2) in itertools.combinations(jaw, 2):
             if not (k1 or k2) or abs(wrap_angle(a1 - a2)) < math.radians(self.p.pincer):
@@ -203,9 +200,4 @@ class Feelforce(Module):
 
     def room(self, ring: Sonar, angle: float) -> float:
         """How much floor the sonars facing ``angle`` (within 60°) see, each echo up to ``near``."""
-        n = len(ring.ranges)
-        return sum(
-            min(d, self.p.near)
-            for i, d in enumerate(ring.ranges)
-            if math.cos(ring.angle0 + i * 2 * math.pi / n - angle) > 0.5
-        )
+        return sum(min(d, self.p.near) for i, d in enumerate(ring.ranges) if math.cos(ring.bearing(i) - angle) > 0.5)

@@ -46,12 +46,11 @@ class Freespace(Module):
         ring = ports.get("sonar", Sonar)
         if ring is None or not ports.new("sonar"):
             return {}
-        n = len(ring.ranges)
         best, best_score = None, 0.0
         for i, d in enumerate(ring.ranges):
             if d < self.p.threshold:
                 continue
-            a = wrap_angle(ring.angle0 + i * 2 * math.pi / n)
+            a = wrap_angle(ring.bearing(i))
             score = d
             if odo is not None:
                 reach = d - self.p.short

@@ -66,7 +66,7 @@ class Wall(Module):
         n = len(ring.ranges)
         best = None
         for i, d in enumerate(ring.ranges):
-            a = wrap_angle(ring.angle0 + i * 2 * math.pi / n)
+            a = wrap_angle(ring.bearing(i))
             if self.sign * math.sin(a) < 0 and abs(a) > math.radians(20.0):
                 continue  # the other side's wall is not the one this hand is on
             if d < ring.max_range and (best is None or d < best[1]):
