@@ -3,6 +3,13 @@ FEELFORCE's repulsive force and sends the resulting heading on to TURN, suppress
 heading "usually points in roughly the right direction, but is perturbed to avoid any obvious
 obstacles" (Brooks 1986, level 1). The same module serves the wandering and the wall-hugging robot.
 
+All the way, not only where the leg began: WANDER speaks once every 10 s, and a heading perturbed
+only where its leg began drove the robot at a wall and left RUNAWAY to stop it there. So an
+attraction is held in the odometry frame for its leg, and the heading perturbed afresh as the force
+changes: the robot slides along a wall in its way. The hold ends when the leg is travelled, or
+after ``hold`` seconds: a robot that cannot go is let be, idle, and WHENLOOK may look.
+An AVOID given no odometry holds nothing (WALL speaks every frame: the wall-hugger needs no hold).
+
 When the repulsion is as strong as RUNAWAY's threshold, something is too close (or coming fast) and
 the attraction yields: AVOID heads straight along the force, as RUNAWAY would, since it is AVOID that
 keeps RUNAWAY suppressed — a goal must never steer the robot into the thing it should be fleeing.
@@ -17,12 +24,12 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-from ..bus.messages import Force, Heading, Sonar
+from ..bus.messages import Force, Heading, Odometry, Sonar
 from .module import Module, Outputs, Ports, clear_way
 
 
 class Avoid(Module):
-    inputs = {"force": Force, "attract": Force, "sonar": Sonar}
+    inputs = {"force": Force, "attract": Force, "sonar": Sonar, "odometry": Odometry}
     outputs = {"heading": Heading}
 
     @dataclass
@@ -34,25 +41,48 @@ class Avoid(Module):
         flee: float = 0.5  # how far it flees then [m]
         clearance: float = 0.6  # a way to flee is clear when nothing is nearer along it [m] (RUNAWAY's)
         widest: float = 120.0  # the farthest it turns off the force for a clear way [degrees]
+        hold: float = 6.0  # an attraction is held for its leg this long at most [s]
+        resteer: float = 0.5  # and the heading perturbed afresh this often while held [s]
+
+    def reset(self) -> None:
+        super().reset()
+        self.held: tuple[float, float, float, float] | None = None  # angle (odometry frame), leg, odometer, when
+        self.steered = -math.inf
+
+    def holding(self, odo: Odometry | None, now: float) -> tuple[float, float] | None:
+        """The held attraction in the robot frame now (angle, what is left of its leg), or None."""
+        if self.held is None or odo is None or now - self.held[3] > self.p.hold:
+            return None
+        left = self.held[1] - (odo.s - self.held[2])
+        return (self.held[0] - odo.theta, left) if left >= 0.1 else None
 
     def step(self, ports: Ports, now: float) -> Outputs:
         att = ports.get("attract", Force)
+        odo = ports.get("odometry", Odometry)
         force = ports.fresh("force", Force, now, self.p.stale)
-        in_control = ports.fresh("attract", Force, now, self.p.stale) is not None  # RUNAWAY is silenced
+        fresh = ports.fresh("attract", Force, now, self.p.stale) is not None
+        held = self.holding(odo, now)
+        in_control = fresh or held is not None  # RUNAWAY is silenced
         danger = force is not None and math.hypot(force.x, force.y) > self.p.danger
         if force is not None and danger and (ports.new("attract") or (ports.new("force") and in_control)):
             self.state = "fleeing"
             angle = math.atan2(force.y, force.x)
             way = clear_way(ports.get("sonar", Sonar), angle, self.p.clearance, math.radians(self.p.widest))
             return {"heading": Heading(way, self.p.flee)}
-        if att is None or not ports.new("attract"):
+        if att is not None and ports.new("attract"):
+            x, y = att.x, att.y
+            if odo is not None:
+                self.held = (odo.theta + math.atan2(y, x), min(self.p.distance, math.hypot(x, y)), odo.s, now)
+        elif held is not None and ports.new("force") and now - self.steered >= self.p.resteer:
+            x, y = held[1] * math.cos(held[0]), held[1] * math.sin(held[0])
+        else:
             return {}
-        x, y = att.x, att.y
+        self.steered = now
+        dist = min(self.p.distance, math.hypot(x, y))
         if force is not None:
             x += self.p.repulsion * force.x
             y += self.p.repulsion * force.y
         if x == 0.0 and y == 0.0:
             return {}
         self.state = "steering"
-        dist = min(self.p.distance, math.hypot(att.x, att.y))
         return {"heading": Heading(math.atan2(y, x), dist)}

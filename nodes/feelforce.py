@@ -3,8 +3,11 @@ the module sums them into one composite force vector (Brooks 1986, level 0).
 
 An echo that comes closer than the robot's own motion brings it is something moving towards it: it
 is felt where it will be ``lookahead`` seconds from now, so that RUNAWAY (and AVOID, which adds this
-force to its goal) get the robot out of its way before it is close, not after. While the robot stands
-(nearly) still, every echo is judged. While it moves:
+force to its goal) get the robot out of its way before it is close, not after. Each beam is compared
+with what was seen half a second before in the direction it looks now: by the beam that looked there
+then, if the robot turned (a robot turning in place, as TURN does before it drives, sees still
+surfaces at the ranges they were). While the robot stands (nearly) still, every echo is judged. While
+it moves:
 
 - the sonars it drives towards: along the path a still surface closes at the robot's own speed,
   whatever its shape; that is taken out, and anything closing faster is coming;
@@ -41,7 +44,8 @@ from .module import Module, Outputs, Ports, wrap_angle
 
 class Judged(NamedTuple):
     """What a window of sonar frames says of each echo: its speed towards the robot where it is coming
-    (0 elsewhere), the speed of something keeping up behind, and whether the robot hardly turned."""
+    (0 elsewhere), the speed of something keeping up behind, and whether the beams swung hardly at all
+    off the directions they were compared in."""
 
     coming: list[float]
     following: list[float]
@@ -58,10 +62,12 @@ class Feelforce(Module):
         floor: float = 0.1  # ranges below this count as this (no infinite forces)
         lookahead: float = 1.5  # feel an approaching echo where it will be this much later [s]; 0: off
         window: float = 0.5  # judge approach over this much time [s]
+        settle: float = 0.12  # and average each echo's closing speed over this long [s] (the sonar's noise)
         approach: float = 0.1  # an echo closing faster than this [m/s] is approaching
         still: float = 0.03  # the robot moved less than this over the window [m]: it stood still
         jump: float = 1.2  # faster than this is the beam finding another surface, not motion [m/s]
         near: float = 2.5  # only echoes nearer than this [m] are judged
+        sweep: float = 0.15  # beams that swung further than this off a direction [rad] see other things there
         axis: float = 0.9  # while moving, sonars this aligned with the path (|cosine of the angle|) are judged
         across: float = 0.3  # and those this square to it (a mover from the side); the oblique ones are not
         across_near: float = 1.0  # square to the path, only echoes nearer than this [m]
@@ -71,7 +77,7 @@ class Feelforce(Module):
         pincer_near: float = 1.5  # both jaws of a pincer nearer than this [m]
         follow_moved: float = 0.1  # something keeping up is judged when the robot drove this far [m]
         follow_spread: float = 0.15  # and both beams of the end it drove away from see it this alike [m]
-        pincer_turn: float = 0.1  # and judged over a window in which the robot turned less than this [rad]
+        pincer_turn: float = 0.1  # and judged on beams swung less than this off where they were compared [rad]
         pincer_persist: float = 0.15  # a pincer seen this long [s] (gaps up to ``pincer_gap``) is acted on
         pincer_gap: float = 0.1
         pincer_hold: float = 1.0  # and its push kept this long after it was last seen [s]
@@ -79,23 +85,27 @@ class Feelforce(Module):
     def reset(self) -> None:
         super().reset()
         self.past: deque[tuple[float, tuple[float, ...], Odometry | None]] = deque()
+        self.recent: deque[tuple[float, list[tuple[float, float] | None]]] = deque()  # closing speeds, and needed
         self.seen: tuple[float, float] | None = None  # a pincer seen since, and last
         self.aside: tuple[float, float, float] | None = None  # the side stepped to (odometry frame), how hard, when
 
     def judge(self, ring: Sonar, odo: Odometry | None, now: float) -> Judged:
-        """Each echo's own speed towards the robot over the last ``window``, the robot's motion taken out."""
+        """Each echo's own speed towards the robot over the last ``window``, the robot's motion taken out,
+        averaged over ``settle``: judged from two frames, 2 cm of sonar noise is a speed of ±0.06 m/s, and
+        one of a standing robot's twelve echoes seemed to close faster than 0.1 m/s in a third of its frames."""
         n = len(ring.ranges)
         out, following = [0.0] * n, [0.0] * n
         self.past.append((now, ring.ranges, odo))
         while len(self.past) > 1 and now - self.past[1][0] >= self.p.window:
             self.past.popleft()
-        t0, old, odo0 = self.past[0]
-        dt = now - t0
-        if odo is None or odo0 is None or dt < self.p.window / 2 or len(old) != n:
-            return Judged(out, following, False)
-        turned = abs(wrap_angle(odo.theta - odo0.theta))
-        if turned > 0.15:
+        closing: list[tuple[float, float] | None] = [None] * n
+        self.recent.append((now, closing))
+        while now - self.recent[0][0] > self.p.settle:
+            self.recent.popleft()
+        if odo is None or (base := self.baseline(odo, now, n)) is None:
             return Judged(out, following, False)  # the beams swept round: their ranges are of other things
+        t0, old, odo0, swept = base
+        dt = now - t0
         moved = (odo.x - odo0.x) * math.cos(odo0.theta) + (odo.y - odo0.y) * math.sin(odo0.theta)
         moving = math.hypot(odo.x - odo0.x, odo.y - odo0.y) > self.p.still
         for i, (d, d0) in enumerate(zip(ring.ranges, old, strict=True)):
@@ -109,11 +119,42 @@ class Feelforce(Module):
                 continue  # square to the path, far: a wall met at a grazing angle closes fast there
             towards = moved * cos_a  # how much nearer its own motion brought a point on this beam
             c = (d0 - d - (towards if moving and towards > 0 else 0.0)) / dt
-            if (self.p.across_approach if square else self.p.approach) < c < self.p.jump:
-                out[i] = c
+            # over a shorter window the sonar's noise is a faster speed: it must close as far as over a whole one
+            need = (self.p.across_approach if square else self.p.approach) * self.p.window / dt
+            if c < self.p.jump:
+                closing[i] = (c, need)
+        for i, here in enumerate(closing):
+            seen = [speeds[i] for _, speeds in self.recent]
+            if here is not None and None not in seen:
+                c = sum(s[0] for s in seen if s is not None) / len(seen)
+                if c > here[1]:
+                    out[i] = c
         if abs(moved) >= self.p.follow_moved:
             self.followers(ring, old, moved, dt, following)
-        return Judged(out, following, turned <= self.p.pincer_turn)
+        return Judged(out, following, swept <= self.p.pincer_turn)
+
+    def baseline(self, odo: Odometry, now: float, n: int) -> tuple[float, tuple[float, ...], Odometry, float] | None:
+        """What each beam saw where it looks now, from the oldest frame of the window (at least half of
+        it old) from which the robot turned by a whole number of sonar spacings, give or take ``sweep``;
+        with the swing left over. None when in every frame the beams looked elsewhere.
+
+        A beam's cone now lies within two of that frame's cones: the one that many beams round and its
+        neighbour on the side of the swing left over. A sonar returns the nearest echo in its cone, so a
+        still surface is now no nearer than the nearer of those two (a turn in place changes no still
+        surface's range), and whatever is nearer came closer."""
+        spacing = 2 * math.pi / n
+        for t0, old, odo0 in self.past:
+            if now - t0 < self.p.window / 2:
+                break
+            if odo0 is None or len(old) != n:
+                continue
+            turned = wrap_angle(odo.theta - odo0.theta)
+            k = round(turned / spacing)
+            swept = abs(turned - k * spacing)
+            if swept <= self.p.sweep:
+                side = 1 if turned > k * spacing else -1
+                return t0, tuple(min(old[(i + k) % n], old[(i + k + side) % n]) for i in range(n)), odo0, swept
+        return None
 
     def followers(self, ring: Sonar, old: tuple[float, ...], moved: float, dt: float, out: list[float]) -> None:
         """Something keeping up with the robot at the end it drives away from, into ``out``: both beams
@@ -157,11 +198,12 @@ class Feelforce(Module):
     def pincer_push(self, ring: Sonar, judged: Judged, odo: Odometry | None, now: float) -> tuple[float, float] | None:
         """The push square to the line of two things closing from opposite sides, or None.
 
-        One jaw is coming, the other coming too or keeping up; both within ``pincer_near``, judged while
-        the robot hardly turned (a turning robot's beams sweep across surfaces). A pincer is acted on
-        once it has been seen for ``pincer_persist`` (one frame's two echoes are not yet two things);
-        the push, and its side, are then kept in the odometry frame for ``pincer_hold``, through the
-        frames in which the robot turns aside and its echoes cannot be judged."""
+        One jaw is coming, the other coming too or keeping up; both within ``pincer_near``, judged on
+        beams that swung hardly at all off the directions they were compared in (swinging, they sweep
+        across surfaces). A pincer is acted on once it has been seen for ``pincer_persist`` (one frame's
+        two echoes are not yet two things); the push, and its side, are then kept in the odometry frame
+        for ``pincer_hold``, through the frames in which the robot turns aside and its echoes are not
+        judged so."""
         jaw = (  # (bearing, range, speed, whether coming rather than keeping up)
             [
                 (ring.bearing(i), ring.ranges[i], max(c, k), c > 0)

@@ -8,6 +8,11 @@ rest on the move: a robot standing still while it turns is a robot that somethin
 (in generated worlds with carts and people, turning in place first was how it got hit). A robot
 that must not back up (``reverse = false``) turns first, then goes, as the paper's did.
 
+An end that COLLIDE halts cannot be driven: FORWARD refuses the leg (or stops short of it). Steering
+on the move turns nothing that cannot move, so TURN turns on towards the heading and offers FORWARD
+the leg again as it turns: a robot boxed in fore and aft, the way out to one side, goes the moment its
+end comes clear. Refused when facing the heading, that way is shut and TURN is done.
+
 States: nil (idle) → turning → holding → nil when FORWARD reports it is done. A new heading close to
 the current one while holding only updates the target, so a stream of headings steers smoothly.
 """
@@ -37,6 +42,8 @@ class Turn(Module):
         commit: float = 0.5  # once turning, keep the target this long before taking a new one [s]
         reverse: bool = True  # take a heading behind the robot tail first
         hysteresis: float = 0.35  # keep the current end in front until a heading is this far past abeam [rad]
+        aligned: float = 0.25  # refused this close to the heading [rad], TURN is done
+        reoffer: float = 0.1  # and offer it the leg again this often as the end turns [s]
 
     def reset(self) -> None:
         super().reset()
@@ -45,14 +52,23 @@ class Turn(Module):
         self.direction = 1.0  # +1 nose first, -1 tail first
         self.handed_at = -math.inf
         self.turn_since = -math.inf
+        self.s_hand, self.s_hand_t = 0.0, -math.inf  # the odometer at the hand-over, and when
+        self.refused = False  # FORWARD refused the leg: turn on, offering it again
         self.unheard = False  # a heading came before the first odometry: act on it when that comes
 
     def aim(self, theta: float, angle: float) -> None:
-        """Face ``angle`` (robot frame) with the nose or, if it is behind, with the tail."""
-        limit = math.pi / 2 + (-self.p.hysteresis if self.direction < 0 else self.p.hysteresis)
-        if self.state == NIL:
-            limit = math.pi / 2
-        self.direction = -1.0 if self.p.reverse and abs(angle) > limit else 1.0
+        """Face ``angle`` (robot frame) with the nose or, if it is behind, with the tail. Near abeam
+        (within ``hysteresis`` of it) either end turns about as far; the current end is kept, unless
+        the other keeps the target where it was: a heading that flips to the other side (a way out
+        on each, the two ends of one line) reverses the drive instead of turning the robot round."""
+        h = self.p.hysteresis
+        if self.state != NIL and self.p.reverse and abs(abs(angle) - math.pi / 2) <= h:
+            nose = abs(wrap_angle(theta + angle - self.target))
+            tail = abs(wrap_angle(theta + angle + math.pi - self.target))
+            if abs(nose - tail) > 2 * h:
+                self.direction = -1.0 if tail < nose else 1.0
+        else:
+            self.direction = -1.0 if self.p.reverse and abs(angle) > math.pi / 2 else 1.0
         self.target = theta + angle + (math.pi if self.direction < 0 else 0.0)
 
     def steer(self, err: float, limit: float) -> Velocity:
@@ -78,6 +94,7 @@ class Turn(Module):
             err = abs(wrap_angle(self.target - odo.theta))
             if self.state == "holding" and err < self.p.hold and self.direction == before:
                 out["forward"] = Distance(self.direction * self.distance)
+                self.s_hand, self.s_hand_t = odo.s, now
             else:
                 if self.state == "holding":
                     out["forward"] = Distance(0.0)
@@ -93,12 +110,21 @@ class Turn(Module):
             and now - self.handed_at > 0.05
             and "forward" not in out
         ):
-            self.state = NIL
+            short = odo.s - self.s_hand < abs(self.distance) / 2  # refused, or halted on the way
+            if short and abs(wrap_angle(self.target - odo.theta)) > self.p.aligned:
+                self.refused = True  # keep turning towards the heading, offering the leg again
+            else:
+                self.state, self.refused = NIL, False
+        if fwd is not None and fwd.busy and ports.new("forward_busy"):
+            self.refused = False
         err = wrap_angle(self.target - odo.theta)
+        if self.state == "holding" and self.refused and "forward" not in out and now - self.s_hand_t >= self.p.reoffer:
+            out["forward"] = Distance(self.direction * self.distance)
+            self.s_hand, self.s_hand_t = odo.s, now
         if self.state == "turning":
             if abs(err) < self.p.tolerance:
                 self.state = "holding"
-                self.handed_at = now
+                self.handed_at, self.s_hand, self.s_hand_t = now, odo.s, now
                 out["forward"] = Distance(self.direction * self.distance)
                 out["turn"] = self.steer(err, self.p.w_hand)
             else:

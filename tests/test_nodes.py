@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 import math
+import random
+from collections.abc import Callable
 
 import pytest
 
@@ -130,6 +132,37 @@ def test_turn_never_stands_still_to_turn_when_it_may_back_up() -> None:
     assert out["forward"] == Distance(-1.0) and s.m.state == "holding"
 
 
+def test_turn_refused_by_a_halted_end_turns_on_towards_the_heading_offering_the_leg_again() -> None:
+    """Boxed in fore and aft, the way out abeam: handed over nose first, FORWARD refuses (COLLIDE halts
+    the nose). Steering on the move turns nothing that cannot move: TURN keeps turning the nose towards
+    the heading and offers FORWARD the leg again as it turns, so the robot goes the moment the nose is
+    clear; refused when facing the heading, that way is shut and TURN is done."""
+    s = Script(load_node("turn")())
+    s.step(0, odometry=odo())
+    out = s.step(0.05, heading=Heading(1.5, 0.5))
+    assert out["forward"] == Distance(0.5) and s.m.state == "holding"
+    s.step(0.15, forward_busy=Busy(False))  # refused
+    assert s.m.state == "holding"
+    out = s.step(0.2, odometry=odo(th=0.5))
+    assert out["turn"].w > 0 and out["forward"] == Distance(0.5)  # type: ignore[attr-defined]  # offered again
+    s.step(0.25, forward_busy=Busy(False))  # refused again: still turning
+    out = s.step(0.3, odometry=odo(th=0.9))
+    assert out["turn"].w > 0 and "forward" not in out  # type: ignore[attr-defined]  # not offered every frame
+    out = s.step(0.35, odometry=odo(th=1.0))
+    assert out["forward"] == Distance(0.5)
+    s.step(0.4, forward_busy=Busy(True))  # the nose came clear: it drives
+    out = s.step(0.6, odometry=odo(th=1.1, s=0.1), forward_busy=Busy(False))  # halted 0.1 m into 0.5 m
+    assert s.m.state == "holding" and out["turn"].w > 0  # type: ignore[attr-defined]
+    s.step(0.8, odometry=odo(th=1.4, s=0.1))
+    out = s.step(0.9, forward_busy=Busy(False))  # facing the heading, and refused
+    assert s.m.state == NIL and out["busy"] == Busy(False)
+    # halted after most of its leg is a leg done, whatever the error: no turn in place
+    s.step(1.0, heading=Heading(1.0, 0.5))
+    s.step(1.05, forward_busy=Busy(True))
+    s.step(2.0, odometry=odo(th=1.4, s=0.4), forward_busy=Busy(False))
+    assert s.m.state == NIL
+
+
 def test_forward_travels_the_distance_and_a_halt_stops_it() -> None:
     s = Script(load_node("forward")(v_max=0.3))
     s.step(0, odometry=odo(s=10.0))
@@ -145,6 +178,32 @@ def test_forward_travels_the_distance_and_a_halt_stops_it() -> None:
     assert s.step(0.5, distance=Distance(1.0)) == {"busy": Busy(False)}  # refused while the halt is present
     out = s.step(1.0, distance=Distance(1.0))  # the halt is stale: go
     assert out["busy"] == Busy(True)
+
+
+def test_avoid_holds_an_attraction_gone_silent_for_its_leg_perturbing_it_afresh() -> None:
+    """WANDER speaks every 10 s: AVOID holds its heading in the odometry frame for the leg and
+    perturbs it afresh as the force changes ("to avoid any obvious obstacles" all the way), shorter
+    by what the robot has travelled; a robot that cannot go is let be after ``hold``, idle."""
+    s = Script(load_node("avoid")())
+    s.step(0.0, odometry=odo(), force=Force(0.0, 0.0))
+    out = s.step(0.05, attract=Force(2.0, 0.0))
+    assert out["heading"] == Heading(0.0, 2.0)
+    assert s.step(0.3, force=Force(0.0, 0.0)) == {}  # not every frame
+    # turned 0.5 rad, drove 0.5 m; a wall on the left pushes right
+    out = s.step(0.6, odometry=odo(th=0.5, s=0.5), force=Force(0.0, -0.3))
+    h = out["heading"]
+    assert h.distance == pytest.approx(1.5)  # type: ignore[attr-defined]
+    assert h.angle == pytest.approx(math.atan2(1.5 * math.sin(-0.5) - 0.3, 1.5 * math.cos(-0.5)))  # type: ignore[attr-defined]
+    assert s.step(1.2, odometry=odo(th=0.5, s=1.95), force=Force(0.0, 0.0)) == {}  # the leg is travelled
+    stuck = Script(load_node("avoid")())
+    stuck.step(0.0, odometry=odo(), force=Force(0.0, 0.0))
+    stuck.step(0.05, attract=Force(2.0, 0.0))
+    assert "heading" in stuck.step(5.9, force=Force(0.0, 0.1))
+    assert stuck.step(6.5, force=Force(0.0, 0.1)) == {}  # held no longer than ``hold``
+    # with no odometry wired (the wall-hugger's AVOID: WALL speaks every frame) nothing is held
+    plain = Script(load_node("avoid")())
+    plain.step(0.05, attract=Force(2.0, 0.0), force=Force(0.0, 0.0))
+    assert plain.step(0.6, force=Force(0.0, -0.3)) == {}
 
 
 def test_avoid_adds_repulsion_to_the_attraction() -> None:
@@ -307,6 +366,21 @@ def test_turn_takes_a_heading_behind_tail_first_and_goes_at_once() -> None:
     assert "forward" not in out and s2.m.state == "turning"  # the paper's way: turn round first
 
 
+def test_turn_takes_a_heading_flipped_to_the_other_side_tail_first_instead_of_turning_round() -> None:
+    """A way out on each side (the two ends of one line, as between two things fore and aft): a heading
+    that flips from one to the other reverses the drive; it does not turn the robot round in place.
+    Near abeam either end will do, and the one that keeps the target is taken."""
+    s = Script(load_node("turn")())
+    s.step(0, odometry=odo())
+    out = s.step(0.05, heading=Heading(1.5, 0.5))  # out to the left, nose first
+    assert out["forward"] == Distance(0.5)
+    out = s.step(0.1, heading=Heading(-1.6, 0.5))  # now out to the right
+    assert out["forward"] == Distance(-0.5) and s.m.state == "holding"
+    assert abs(wrap_angle(s.m.target - 1.5)) < 0.1  # the same line: nothing to turn
+    out = s.step(0.15, heading=Heading(1.45, 0.5))  # and back to the left
+    assert out["forward"] == Distance(0.5) and abs(wrap_angle(s.m.target - 1.45)) < 1e-9
+
+
 def test_turn_never_commands_a_turn_faster_than_its_limit_even_as_it_hands_over() -> None:
     """Handed over with the heading almost abeam, the error is near a quarter turn: the steering
     correction must be within the base's top rate (``w_hand``: the base would clamp it, and count it),
@@ -381,7 +455,7 @@ def test_freespace_prefers_the_long_return_that_leads_somewhere_new() -> None:
 
 
 def test_feelforce_caught_between_two_things_coming_pushes_aside_to_the_side_with_more_room() -> None:
-    def feel(behind: float, frames: int = 11, **params: float) -> tuple[Force, str]:
+    def feel(behind: float, frames: int = 13, **params: float) -> tuple[Force, str]:
         ff = Script(load_node("feelforce")(**params))
         f = Force(0.0, 0.0)
         for k in range(frames):  # at 20 Hz: one coming head-on at 0.3 m/s, one from behind at ``behind``
@@ -397,7 +471,7 @@ def test_feelforce_caught_between_two_things_coming_pushes_aside_to_the_side_wit
     plain, state = feel(behind=0.3, pincer=181.0)  # no pincer: the wall's push is all there is aside
     assert state == "approached" and f.y < 5 * plain.y < 0
     assert feel(behind=0.0)[1] == "approached", "a post behind is no jaw"
-    assert feel(behind=0.3, frames=8)[1] == "approached", "two echoes for a moment are not yet a pincer"
+    assert feel(behind=0.3, frames=10)[1] == "approached", "two echoes for a moment are not yet a pincer"
 
     # driving away from something that keeps up: a still thing behind falls back at the robot's speed
     def drive(behind: float, s5: float) -> str:
@@ -415,7 +489,7 @@ def test_feelforce_caught_between_two_things_coming_pushes_aside_to_the_side_wit
     # the side taken is kept, in the odometry frame, a while after the jaws are no longer judged (the
     # robot turned 0.5 rad left towards the way out: the push still points where it did)
     ff = Script(load_node("feelforce")())
-    for k in range(11):
+    for k in range(13):
         t = k * 0.05
         ff.step(t, sonar=ring(s0=1.4 - 0.3 * t, s5=1.2 - 0.3 * t, s2=0.8, s3=0.8), odometry=odo())
     turned = ff.step(0.9, sonar=ring(), odometry=odo(th=0.5))["force"]
@@ -423,6 +497,59 @@ def test_feelforce_caught_between_two_things_coming_pushes_aside_to_the_side_wit
     assert math.atan2(turned.y, turned.x) == pytest.approx(-math.pi / 2 - 0.5, abs=0.05)  # type: ignore[attr-defined]
     ff.step(1.7, sonar=ring(), odometry=odo(th=0.5))
     assert ff.m.state == "feeling", "and let go when the pincer has not been seen for pincer_hold"
+
+
+def test_feelforce_takes_sonar_noise_for_no_approach_and_a_slow_mover_for_one() -> None:
+    """2 cm of range noise, judged from two frames half a second apart, is ±0.06 m/s: of a standing
+    robot's twelve echoes one seemed to close faster than 0.1 m/s in about a third of the frames."""
+    rng = random.Random(7)
+
+    def stand(closing: float, frames: int = 200) -> list[str]:
+        ff = Script(load_node("feelforce")())
+        states = []
+        for k in range(frames):
+            t = k * 0.05
+            r = [1.0 + rng.gauss(0.0, 0.02) for _ in range(12)]  # still things all round, 1 m off
+            r[0] -= closing * t  # and one coming at ``closing``
+            ff.step(t, sonar=Sonar(tuple(r), 6.0, A0), odometry=odo())
+            states.append(ff.m.state)
+        return states
+
+    assert stand(closing=0.0).count("approached") <= 4, "noise is not something coming (1 in 50 frames at most)"
+    came = stand(closing=0.2, frames=40)
+    assert came[-20:].count("approached") >= 18, "a mover at 0.2 m/s is"
+
+
+def test_feelforce_judges_approach_while_the_robot_turns_in_place() -> None:
+    """Turning in place, the beams sweep round: each is compared with the beams that looked its way a
+    whole number of spacings ago, where a still surface's range has not changed."""
+
+    def turn(rate: float, seen: Callable[[float], dict[float, float]], frames: int = 40) -> list[str]:
+        ff = Script(load_node("feelforce")())
+        states = []
+        for k in range(frames):
+            t = k * 0.05
+            # a beam sees a thing (world bearing: range) when its axis is within 25° of it: each thing
+            # is wide enough for one or two beams, and comes into a beam's cone as it swings round
+            things = seen(t)
+            near = [
+                [d for a, d in things.items() if abs(wrap_angle(A0 + i * math.pi / 6 + rate * t - a)) < 0.44]
+                for i in range(12)
+            ]
+            ff.step(t, sonar=Sonar(tuple(min(d or [6.0]) for d in near), 6.0, A0), odometry=odo(th=rate * t))
+            states.append(ff.m.state)
+        return states
+
+    def coming(closing: float) -> Callable[[float], dict[float, float]]:
+        return lambda t: {0.0: 1.4 - closing * t, math.pi / 2: 0.8}  # and a wall at 90°, 0.8 m off
+
+    for rate in (1.0, -1.8):
+        assert turn(rate, coming(0.3), frames=13)[-1] == "approached"
+        assert "approached" not in turn(rate, coming(0.0), frames=13)
+    # still things at several ranges, coming into a cone as it swings: none is coming
+    still = {0.0: 1.2, math.radians(40): 0.9, math.radians(200): 0.7, math.radians(230): 1.1}
+    for rate in (0.4, 0.7, 1.0, -1.0, 1.8, -1.8):
+        assert "approached" not in turn(rate, lambda t: still), rate
 
 
 def test_feelforce_feels_an_approaching_echo_where_it_will_be_but_not_its_own_motion() -> None:
