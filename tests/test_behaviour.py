@@ -187,9 +187,7 @@ def test_the_wall_hugging_robot_goes_through_doors_into_most_rooms() -> None:
 def test_the_floor_plans_issue_13_complained_of() -> None:
     """The issue's three complaints, as read here (``sim/worlds``), 10 sim-minutes as the bench runs
     them: the wanderer stood still while a cart ran into it, the wall-hugger stayed in its second room,
-    the wall-hugger shuttled in the first arm of an L-shaped hall. Three seeds each. The wanderer
-    must never be hit while not getting away (the issue's target); caught while getting away is the
-    bench's ``mover_fled`` and is not asked here (seed 0 is caught so once, at 294 s)."""
+    the wall-hugger shuttled in the first arm of an L-shaped hall. Three seeds each."""
     from subsume import robustness
 
     def runs(system: str, name: str) -> list[dict]:
@@ -199,9 +197,8 @@ def test_the_floor_plans_issue_13_complained_of() -> None:
             assert r["collisions_by_kind"]["static"] == 0 and r["longest_stall_s"] <= 60.0, r["key"]
         return rows
 
-    for r in runs("wander", "storeroom"):  # never hit standing, never driving into the cart
-        kinds = r["collisions_by_kind"]
-        assert kinds["mover_hit"] == 0 and kinds["robot_into_mover"] == 0, (r["key"], kinds)
+    for r in runs("wander", "storeroom"):
+        assert r["collisions"] == 0, (r["key"], r["collisions_by_kind"])  # not even while fleeing
     row = runs("doors", "rooms-in-a-row")
     assert all(len(r["rooms_visited"]) >= 2 for r in row) and sum("third" in r["rooms_visited"] for r in row) >= 2
     hall = runs("doors", "l-hall")
@@ -428,10 +425,7 @@ def test_the_same_system_behaves_alike_at_two_simulation_speeds(procs: Procs, tm
     at the same sim times, so the robot stands and moves on the same timeline, and it takes the same
     first stretch of path. Later the paths may part: TURN closes its loop through the bus, and at speed 8
     each millisecond of latency is 8 ms of turning, so one heading a few degrees off can put the robot on
-    the other side of a chair (measured: within 0.18 m for the first 10 s in 28 pairs, up to 1.2 m at 15 s).
-    AVOID's hold, which perturbs each leg afresh every 0.5 s, closes a second loop through the bus (the
-    shipped wander parts 0.3-0.4 m by 5 s and may not stand still before 10 s): this test's subject is
-    the bus clock, so its level 1 perturbs each heading once, where its leg begins."""
+    the other side of a chair (measured: within 0.18 m for the first 10 s in 28 pairs, up to 1.2 m at 15 s)."""
     tracks, reps = [], []
     for speed in ("2", "8"):
         d = tmp_path / speed
@@ -441,7 +435,7 @@ def test_the_same_system_behaves_alike_at_two_simulation_speeds(procs: Procs, tm
                 procs,
                 d,
                 "--system",
-                str(ROOT / "tests" / "data" / "wander-unheld.toml"),
+                "wander",
                 "--world",
                 "office",
                 "--duration",

@@ -198,8 +198,8 @@ def test_avoid_holds_an_attraction_gone_silent_for_its_leg_perturbing_it_afresh(
     stuck = Script(load_node("avoid")())
     stuck.step(0.0, odometry=odo(), force=Force(0.0, 0.0))
     stuck.step(0.05, attract=Force(2.0, 0.0))
-    assert "heading" in stuck.step(5.9, force=Force(0.0, 0.1))
-    assert stuck.step(6.5, force=Force(0.0, 0.1)) == {}  # held no longer than ``hold``
+    assert "heading" in stuck.step(2.9, force=Force(0.0, 0.1))
+    assert stuck.step(3.5, force=Force(0.0, 0.1)) == {}  # held no longer than ``hold``
     # with no odometry wired (the wall-hugger's AVOID: WALL speaks every frame) nothing is held
     plain = Script(load_node("avoid")())
     plain.step(0.05, attract=Force(2.0, 0.0), force=Force(0.0, 0.0))
