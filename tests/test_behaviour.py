@@ -101,15 +101,17 @@ def test_an_obstacle_jumping_into_the_path_halts_forward_motion_then_the_robot_t
 
 @pytest.mark.timeout(600)
 def test_wander_explores_the_suite_for_10_minutes_without_collision() -> None:
-    """Level 1 has no goal: getting up the corridor is a random walk. 0 collisions in every seed,
-    out of the corridor in most (6 of these 8 do, in 10 sim-minutes)."""
+    """Level 1 has no goal: getting up the corridor is a random walk, each of WANDER's headings
+    held for its leg and steered round the walls by AVOID. 0 collisions in every seed, out of the
+    corridor in nearly all (8 of these 8 do in 10 sim-minutes, and 16 of seeds 0-15; 6 of 8 did when
+    AVOID steered only where each leg began, and then only with the help of the sonar's noise)."""
     left = 0
     for seed in range(8):
         _, rep = run("wander", "suite", 600.0, seed)
         assert rep["collisions"] == 0, seed
         assert rep["rooms_visited"][0] == "corridor"
         left += len(rep["rooms_visited"]) >= 2
-    assert left >= 5, "it leaves its start room"
+    assert left >= 7, "it leaves its start room"
 
 
 @pytest.mark.timeout(300)
