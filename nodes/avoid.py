@@ -7,10 +7,9 @@ All the way, not only where the leg began: WANDER speaks once every 10 s, and a 
 only where its leg began drove the robot at a wall and left RUNAWAY to stop it there. So an
 attraction is held in the odometry frame for its leg, and the heading perturbed afresh as the force
 changes: the robot slides along a wall in its way. The hold ends when the leg is travelled, or
-after ``hold`` seconds: a robot that cannot go is let be, idle, and WHENLOOK may look. Held for
-6 s, the leg and the slowing last piece of it filled WANDER's 10 s and the robot was never idle the
-2 s WHENLOOK waits for: level 2 looked first after 20-40 s in the suite, not after 7; held for 3 s
-it looks after 9-10 s, and level 1 still gets out of the suite's corridor in every seed measured.
+after ``hold`` seconds: a robot that cannot go is let be, idle, and WHENLOOK may look. (Held
+longer, 6 s, a leg filled WANDER's 10 s, the robot was never idle the 2 s WHENLOOK waits for, and
+level 2 looked late.)
 An AVOID given no odometry holds nothing (WALL speaks every frame: the wall-hugger needs no hold).
 
 When the repulsion is as strong as RUNAWAY's threshold, something is too close (or coming fast) and
