@@ -85,7 +85,7 @@ class Feelforce(Module):
     def reset(self) -> None:
         super().reset()
         self.past: deque[tuple[float, tuple[float, ...], Odometry | None]] = deque()
-        self.recent: deque[tuple[float, list[tuple[float, float] | None]]] = deque()  # closing speeds, and needed
+        self.recent: deque[tuple[float, list[float | None]]] = deque()  # each frame's closing speeds
         self.seen: tuple[float, float] | None = None  # a pincer seen since, and last
         self.aside: tuple[float, float, float] | None = None  # the side stepped to (odometry frame), how hard, when
 
@@ -98,7 +98,8 @@ class Feelforce(Module):
         self.past.append((now, ring.ranges, odo))
         while len(self.past) > 1 and now - self.past[1][0] >= self.p.window:
             self.past.popleft()
-        closing: list[tuple[float, float] | None] = [None] * n
+        closing: list[float | None] = [None] * n  # this frame's closing speeds, and what each must beat
+        need = [math.inf] * n
         self.recent.append((now, closing))
         while now - self.recent[0][0] > self.p.settle:
             self.recent.popleft()
@@ -120,14 +121,14 @@ class Feelforce(Module):
             towards = moved * cos_a  # how much nearer its own motion brought a point on this beam
             c = (d0 - d - (towards if moving and towards > 0 else 0.0)) / dt
             # over a shorter window the sonar's noise is a faster speed: it must close as far as over a whole one
-            need = (self.p.across_approach if square else self.p.approach) * self.p.window / dt
+            need[i] = (self.p.across_approach if square else self.p.approach) * self.p.window / dt
             if c < self.p.jump:
-                closing[i] = (c, need)
-        for i, here in enumerate(closing):
+                closing[i] = c
+        for i in range(n):
             seen = [speeds[i] for _, speeds in self.recent]
-            if here is not None and None not in seen:
-                c = sum(s[0] for s in seen if s is not None) / len(seen)
-                if c > here[1]:
+            if all(c is not None for c in seen):
+                c = sum(c for c in seen if c is not None) / len(seen)
+                if c > need[i]:
                     out[i] = c
         if abs(moved) >= self.p.follow_moved:
             self.followers(ring, old, moved, dt, following)
