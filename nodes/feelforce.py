@@ -3,11 +3,13 @@ the module sums them into one composite force vector (Brooks 1986, level 0).
 
 An echo that comes closer than the robot's own motion brings it is something moving towards it: it
 is felt where it will be ``lookahead`` seconds from now, so that RUNAWAY (and AVOID, which adds this
-force to its goal) get the robot out of its way before it is close, not after. Each beam is compared
-with what was seen half a second before in the direction it looks now: by the beam that looked there
-then, if the robot turned (a robot turning in place, as TURN does before it drives, sees still
-surfaces at the ranges they were). While the robot stands (nearly) still, every echo is judged. While
-it moves:
+force to its goal) get the robot out of its way before it is close, not after. So is a thing that
+keeps up with a robot driving away from it (below): felt only where it is, it stopped being felt the
+moment the flight from it worked, the flight ended, the robot slowed to a stop over the last of its
+half metre, and the thing caught up. Each beam is compared with what was seen half a second before
+in the direction it looks now: by the beam that looked there then, if the robot turned (a robot
+turning in place, as TURN does before it drives, sees still surfaces at the ranges they were). While
+the robot stands (nearly) still, every echo is judged. While it moves:
 
 - the sonars it drives towards: along the path a still surface closes at the robot's own speed,
   whatever its shape; that is taken out, and anything closing faster is coming;
@@ -179,7 +181,7 @@ class Feelforce(Module):
         n = len(ring.ranges)
         odo = ports.get("odometry", Odometry)
         judged = self.judge(ring, odo, now) if self.p.lookahead > 0 else Judged([0.0] * n, [0.0] * n, False)
-        closing = judged.coming
+        closing = [max(c, k) for c, k in zip(judged.coming, judged.following, strict=True)]
         fx = fy = 0.0
         for i, d in enumerate(ring.ranges):
             if d >= ring.max_range:

@@ -499,6 +499,25 @@ def test_feelforce_caught_between_two_things_coming_pushes_aside_to_the_side_wit
     assert ff.m.state == "feeling", "and let go when the pincer has not been seen for pincer_hold"
 
 
+def test_feelforce_feels_a_thing_keeping_up_with_a_fleeing_robot_as_coming() -> None:
+    """Driving away from something as fast as it comes, no beam sees it closing; a still thing behind
+    falls back. Felt only where it is, the flight from it would end the moment it worked."""
+
+    def flee(behind: float) -> tuple[float, str]:
+        ff = Script(load_node("feelforce")())
+        f = Force(0.0, 0.0)
+        for k in range(15):  # the robot drives off at 0.3 m/s; behind it (165° and 195°) the thing's range
+            t = k * 0.05
+            d = 0.8 - behind * t
+            f = ff.step(t, sonar=ring(s5=d, s6=d), odometry=odo(x=0.3 * t, s=0.3 * t))["force"]  # type: ignore[assignment]
+        return math.hypot(f.x, f.y), ff.m.state  # type: ignore[attr-defined]
+
+    kept, state = flee(behind=0.0)
+    post, still = flee(behind=-0.3)
+    assert state == "approached" and still == "feeling"
+    assert kept > 1.2 > post, "the one keeping up makes RUNAWAY flee on; the post falling behind does not"
+
+
 def test_feelforce_takes_sonar_noise_for_no_approach_and_a_slow_mover_for_one() -> None:
     """2 cm of range noise, judged from two frames half a second apart, is ±0.06 m/s: of a standing
     robot's twelve echoes one seemed to close faster than 0.1 m/s in about a third of the frames."""
