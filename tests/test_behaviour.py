@@ -459,8 +459,10 @@ def test_the_same_system_behaves_alike_at_two_simulation_speeds(procs: Procs, tm
     # on a loaded machine, where a few ms of latency at 8x bend a turn)
     for t in (5.0, 10.0):
         assert math.dist(at(tracks[0], t), at(tracks[1], t)) < 0.5, t
-    # WANDER's period (10 s) on a wall clock would be 80 s of sim time at speed 8: no second start at all
-    starts = [_moves_again(tr) for tr in tracks]
+    # WANDER's period (10 s) on a wall clock would be 80 s of sim time at speed 8: no second start at all.
+    # Its heading at 20 s meets the run's end: a start in the last second is there at one speed and not
+    # at the other (seen once: 19.95 s at 8x, none at 2x)
+    starts = [[t for t in _moves_again(tr) if t < 19.0] for tr in tracks]
     assert starts[0], "the robot never stood still and moved again: nothing to compare"
     assert len(starts[0]) == len(starts[1]), starts
     for a, b in zip(*starts, strict=True):
