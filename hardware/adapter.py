@@ -71,7 +71,8 @@ class Adapter(BusProcess):
         self.sim_t = 0.0
         # watchdog_stops: an input went silent while it still commanded motion (the fault the watchdog
         # is for); quiet_ends: it went silent after commanding zero (TURN or FORWARD done: normal)
-        self.counters.update({"watchdog_stops": 0, "quiet_ends": 0, "estops": 0, "overruns": 0})
+        # late_frames: sim frames put later than their wall deadline (the world then waits: see _run_sim)
+        self.counters.update({"watchdog_stops": 0, "quiet_ends": 0, "estops": 0, "late_frames": 0})
         self._expired: set[str] = set()
         self.routes_for = routes_for
         self._subs: dict[tuple[str, str], Any] = {}
@@ -229,8 +230,11 @@ class Adapter(BusProcess):
             delay = deadline - time.monotonic()
             if delay > 0:
                 self.stop.wait(delay)
-            elif delay < -0.5:
-                self.counters["overruns"] += 1
+            else:
+                # Late (this process was descheduled): the world waits for the robot. Catching up would
+                # put frames back to back, sim time racing on with no wall time for the modules to answer
+                # them, and the watchdog would stop motors that were commanded on time.
+                self.counters["late_frames"] += 1
                 deadline = time.monotonic()
 
     def _await_listeners(self, timeout: float = 2.0) -> None:
@@ -273,6 +277,7 @@ class Adapter(BusProcess):
             "commands_rejected": self.base.counters.rejected,
             "watchdog_stops": self.counters["watchdog_stops"],
             "quiet_ends": self.counters["quiet_ends"],
+            "late_frames": self.counters["late_frames"],
             "drops": self.counters["drops"],
             "t": tr.t,
             "x": tr.x,

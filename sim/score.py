@@ -18,7 +18,9 @@ Report fields:
 - ``commands_clamped``, ``commands_rejected``, ``watchdog_stops``: the adapter's safety counters (a
   watchdog stop is a motor input that fell silent while it still commanded motion: a module died or
   hung mid-motion); ``quiet_ends``: inputs that fell silent after commanding zero, as TURN and
-  FORWARD do when they finish (normal).
+  FORWARD do when they finish (normal); ``late_frames``: simulation frames put after their wall-clock
+  deadline (the adapter was descheduled; the simulation then slips, running slower than ``speed``,
+  rather than putting frames back to back).
 """
 
 from __future__ import annotations
@@ -116,4 +118,5 @@ def score(world: World, track: dict[str, Any]) -> dict[str, Any]:
         "commands_rejected": track.get("commands_rejected", 0),
         "watchdog_stops": track.get("watchdog_stops", 0),
         "quiet_ends": track.get("quiet_ends", 0),
+        "late_frames": track.get("late_frames", 0),
     }
