@@ -173,7 +173,7 @@ def run_adapter(c: Common, a: AdapterOptions) -> int:
 
         table, source = backend_table(a.hw_config, a.backend, a.hw)
         base = cls.from_config(table, source)
-        realtime.enter("adapter")  # the motor commands' last hop and the watchdog that stops them
+    realtime.enter("adapter")  # the motor commands' last hop and the watchdog that stops them
     ad = Adapter(
         c.settings(),
         c.robot,
@@ -186,6 +186,8 @@ def run_adapter(c: Common, a: AdapterOptions) -> int:
         meta={"system": sysm.name, "seed": a.seed},
         routes_for=lambda system: wiring.load(system, c.robot).routes(wiring.ROBOT),
     )
+    if base.simulated:
+        realtime.leave()  # the physics loop: its bus threads, started above, hear the commands at real-time
     return ad.run()
 
 

@@ -5,7 +5,8 @@ starving it. The kernel's fair scheduler does not know that: on a robot's comput
 module processes, a sonar frame that wakes FEELFORCE can wait behind PATHPLAN or FREESPACE. So the
 modules of a layer whose file says ``priority = "realtime"`` (level 0), the mediator and a motor base's
 adapter run SCHED_FIFO: a message that wakes one of them preempts every normal process, and the higher
-layers get the CPU that is left. (The simulator's adapter does not: it is the world, not the robot.)
+layers get the CPU that is left. (The simulator's adapter runs only its bus threads so, the ones that
+hear the motor commands: its physics is the world, not the robot.)
 
 ``SUBSUME_REALTIME``: ``auto`` (the default: real-time where the OS permits it, a warning where not),
 ``off``, or the SCHED_FIFO priority, 1-98 (default 10: below the kernel's interrupt threads at 50).
@@ -62,6 +63,19 @@ def enter(who: str) -> str:
             ENV,
         )
     return label()
+
+
+def leave() -> None:
+    """Return the calling thread to normal scheduling; the threads started so far (the bus session's,
+    which deliver its messages) stay at real-time priority. A simulated base's adapter is both the
+    robot's motor interface, whose commands must be heard on time (on 2 busy cores its bus threads at
+    normal priority were seen to hear TURN and FORWARD 140 ms late: a watchdog stop at speed 2), and
+    the world, whose physics must not take the CPU from the robot's higher layers."""
+    try:
+        if os.sched_getscheduler(0) & ~os.SCHED_RESET_ON_FORK in (os.SCHED_FIFO, os.SCHED_RR):
+            os.sched_setscheduler(0, os.SCHED_OTHER, os.sched_param(0))
+    except (OSError, AttributeError):
+        pass
 
 
 def label(pid: int = 0) -> str:

@@ -12,6 +12,7 @@ import threading
 import time
 
 import msgpack
+import pytest
 from conftest import Inbox, Procs
 
 from subsume.bus import keys
@@ -262,6 +263,21 @@ def test_level0_and_the_mediator_run_realtime_the_layers_above_do_not(router: Pr
         assert b"cannot run at real-time priority" in runaway.stderr.read()  # type: ignore[union-attr]
     assert prio["wander"][0] == prio["turn"][0] == "-", r.stdout
     assert os.sched_getscheduler(wander.pid) != fifo and os.sched_getscheduler(turn.pid) != fifo
+
+
+def test_the_simulators_adapter_hears_commands_at_realtime_and_steps_the_world_at_normal(
+    router: Procs, bus: Bus
+) -> None:
+    """The sim adapter's bus threads (which hear TURN and FORWARD, for the watchdog) run SCHED_FIFO; its
+    main thread, the physics loop, does not: the world must not take the CPU from the higher layers."""
+    if not _rt_permitted():
+        pytest.skip("this OS does not permit SCHED_FIFO here")
+    ad = router.start("adapter", "--system", "level0", "--world", "office", "--speed", "2")
+    assert wait_alive(bus, "robot")
+    threads = [int(t) for t in os.listdir(f"/proc/{ad.pid}/task")]
+    policy = {t: os.sched_getscheduler(t) for t in threads}
+    assert policy[ad.pid] == os.SCHED_OTHER, policy  # the main thread's id is the process's
+    assert sum(p == os.SCHED_FIFO for p in policy.values()) >= 2, policy
 
 
 def test_a_bad_realtime_setting_exits_2_naming_it(procs: Procs) -> None:
