@@ -405,12 +405,17 @@ def _ps(bus: object) -> dict:
     return snapshot(bus, "robot", 0.5)[0]
 
 
-def _moves_again(track: dict, still: float = 0.02, rest: float = 1.0) -> list[float]:
-    """Sim times at which the robot starts moving after standing still for ``rest`` seconds or more."""
-    t, x, y = track["t"], track["x"], track["y"]
+def _moves_again(track: dict, still: float = 0.02, still_w: float = 0.05, rest: float = 1.0) -> list[float]:
+    """Sim times at which the robot starts moving (driving or turning) after standing still for ``rest``
+    seconds or more. A turn in place is moving: it starts when WANDER's timer fires, and how long it
+    lasts depends on the pose, which latency at 8x bends (counted as standing, a 0.6 s turn at one
+    speed and none at the other once put the start 0.6 s apart)."""
+    t, x, y, th = track["t"], track["x"], track["y"], track["theta"]
     out, since = [], None
     for i in range(1, len(t)):
-        moving = math.dist((x[i], y[i]), (x[i - 1], y[i - 1])) > still * (t[i] - t[i - 1])
+        dt = t[i] - t[i - 1]
+        turned = abs(math.remainder(th[i] - th[i - 1], math.tau))
+        moving = math.dist((x[i], y[i]), (x[i - 1], y[i - 1])) > still * dt or turned > still_w * dt
         if not moving and since is None:
             since = t[i - 1]
         elif moving and since is not None:
