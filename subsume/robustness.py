@@ -194,6 +194,9 @@ ROW_FIELDS = (
     "coverage",
     "path_length_m",
     "min_clearance_m",
+    "watchdog_stops",  # with processes: the adapter's, a command heard too late to trust (lock-step has none)
+    "late_frames",
+    "wall_time_s",
 )
 
 
@@ -297,6 +300,7 @@ def summarise(rows: list[dict[str, Any]], stall_limit: float = 60.0) -> dict[str
             "reached_2_rooms": sum(1 for r in multi if len(r["rooms_visited"]) >= 2),
             "mean_coverage": round(sum(r["coverage"] for r in mine) / len(mine), 3) if mine else 0.0,
             "mean_rooms": round(sum(len(r["rooms_visited"]) for r in mine) / len(mine), 2) if mine else 0.0,
+            "watchdog_stops": sum(int(r.get("watchdog_stops", 0)) for r in mine),
         }
     return out
 
@@ -406,6 +410,7 @@ def format_summary(summary: dict[str, dict[str, Any]]) -> str:
             f"within 1 m of a spot {s['longest_confined_s']:.0f} s; "
             f">=2 rooms in {s['reached_2_rooms']}/{multi} multi-room worlds ({pct:.0f} %); "
             f"coverage {s['mean_coverage']:.2f}"
+            + (f"; watchdog stops {s['watchdog_stops']}" if s.get("watchdog_stops") else "")
         )
     return "\n".join(lines)
 
