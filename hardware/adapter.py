@@ -71,7 +71,7 @@ class Adapter(BusProcess):
         self.sim_t = 0.0
         # watchdog_stops: an input went silent while it still commanded motion (the fault the watchdog
         # is for); quiet_ends: it went silent after commanding zero (TURN or FORWARD done: normal)
-        # late_frames: sim frames put later than their wall deadline (the world then waits: see _run_sim)
+        # late_frames: sim frames put over a frame after their wall deadline (the world waits: see _run_sim)
         self.counters.update({"watchdog_stops": 0, "quiet_ends": 0, "estops": 0, "late_frames": 0})
         self._expired: set[str] = set()
         self.routes_for = routes_for
@@ -230,10 +230,11 @@ class Adapter(BusProcess):
             delay = deadline - time.monotonic()
             if delay > 0:
                 self.stop.wait(delay)
-            else:
-                # Late (this process was descheduled): the world waits for the robot. Catching up would
-                # put frames back to back, sim time racing on with no wall time for the modules to answer
-                # them, and the watchdog would stop motors that were commanded on time.
+            elif delay < -wall_per_frame:
+                # More than a frame late (this process was descheduled): the world waits for the robot.
+                # Catching up would put frames back to back, sim time racing on with no wall time for
+                # the modules to answer them, and the watchdog would stop motors commanded on time.
+                # (Less than a frame late, the next frame comes early: the jitter of a sleep, absorbed.)
                 self.counters["late_frames"] += 1
                 deadline = time.monotonic()
 

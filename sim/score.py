@@ -18,8 +18,8 @@ Report fields:
 - ``commands_clamped``, ``commands_rejected``, ``watchdog_stops``: the adapter's safety counters (a
   watchdog stop is a motor input that fell silent while it still commanded motion: a module died or
   hung mid-motion); ``quiet_ends``: inputs that fell silent after commanding zero, as TURN and
-  FORWARD do when they finish (normal); ``late_frames``: simulation frames put after their wall-clock
-  deadline (the adapter was descheduled; the simulation then slips, running slower than ``speed``,
+  FORWARD do when they finish (normal); ``late_frames``: simulation frames put more than a frame after their
+  wall-clock deadline (the adapter was descheduled; the simulation then slips, running slower than ``speed``,
   rather than putting frames back to back).
 """
 
