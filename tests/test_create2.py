@@ -111,16 +111,22 @@ def test_start_safe_stream_then_drive_direct_moves_the_wheels(emu: Create2Emulat
     assert base.health()["frames"] > 3 and base.fault is None
 
 
-def test_encoders_roll_over_without_a_jump(emu: Create2Emulator, base: Create2Base) -> None:
+def test_encoders_roll_over_without_a_jump(emu: Create2Emulator) -> None:
+    # the counts are set before the base connects: set while it streams, a frame from before them could
+    # be the first one read, and the step to 32700 counted as travel (seen once in CI: 32903 ticks)
     emu.set_counts(32700, 32700)
-    assert pump(base, lambda: base.last is not None)
-    assert base.last is not None
-    start = base.last.encoders[0]
-    assert pump(base, lambda: emu.snapshot().counts[0] > 32900, v=0.3)  # the device's 16-bit count wrapped
-    assert pump(base, lambda: base.last is not None and base.last.t > time.monotonic() - 0.02)
-    travelled = base.last.encoders[0] - start
-    assert 60 < travelled < 2000  # ticks gone by, counted across the wrap, not -65536
-    assert abs(base.odo.theta) < 0.05
+    base = Create2Base(emu.path)
+    try:
+        assert pump(base, lambda: base.last is not None)
+        assert base.last is not None
+        start = base.last.encoders[0]
+        assert pump(base, lambda: emu.snapshot().counts[0] > 32900, v=0.3)  # the device's 16-bit count wrapped
+        assert pump(base, lambda: base.last is not None and base.last.t > time.monotonic() - 0.02)
+        travelled = base.last.encoders[0] - start
+        assert 60 < travelled < 2000  # ticks gone by, counted across the wrap, not -65536
+        assert abs(base.odo.theta) < 0.05
+    finally:
+        base.close()
 
 
 def test_a_bump_is_reported_and_does_not_change_the_mode(emu: Create2Emulator, base: Create2Base) -> None:
