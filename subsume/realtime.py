@@ -71,11 +71,11 @@ def leave() -> None:
     robot's motor interface, whose commands must be heard on time (on 2 busy cores its bus threads at
     normal priority were seen to hear TURN and FORWARD 140 ms late: a watchdog stop at speed 2), and
     the world, whose physics must not take the CPU from the robot's higher layers."""
-    try:
-        if os.sched_getscheduler(0) & ~os.SCHED_RESET_ON_FORK in (os.SCHED_FIFO, os.SCHED_RR):
+    if label():
+        try:
             os.sched_setscheduler(0, os.SCHED_OTHER, os.sched_param(0))
-    except (OSError, AttributeError):
-        pass
+        except OSError as err:  # lowering one's own priority needs no rights: not expected, and harmless
+            log.warning("cannot return to normal priority (%s): the physics loop stays real-time", err.strerror)
 
 
 def label(pid: int = 0) -> str:
