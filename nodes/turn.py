@@ -35,8 +35,7 @@ class Turn(Module):
         gain: float = 3.0  # turn rate per radian of error
         w_max: float = 1.5  # [rad/s]
         w_min: float = 0.25  # slower turns stall in the wheels' deadband
-        tolerance: float = 1.95  # hand over within this error [rad]: over a quarter turn and the hysteresis,
-        # so with reverse always (a heading just past abeam, the end kept, was turned to in place)
+        tolerance: float = 1.58  # hand over within this error [rad]: over a quarter turn, so with reverse always
         hold: float = 1.4  # a new heading this close keeps FORWARD driving, steering on the move [rad]
         hold_gain: float = 2.0
         w_hand: float = 2.0  # the hand-over's first correction may be this fast (the sim base's top) [rad/s]
