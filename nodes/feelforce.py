@@ -29,10 +29,7 @@ Then the way out is across it, and it must be taken early, for a step aside take
 metre: the pair pushes square to their line, to the side with more room, felt where they will be
 ``pincer_lookahead`` seconds from now; the side is kept while the pincer lasts. One of the two may be
 keeping up with a robot fleeing from it, which no beam sees closing: behind a robot on the move a
-still thing falls back as fast as it drives, so one that does not is coming too. Such a thing alone
-pushes the same way, square to its line: fled along it, something as fast as the robot is never got
-away from, and the flight ended in whatever lay ahead (in generated worlds, a second mover); out of
-its line, a cart on its way goes by.
+still thing falls back as fast as it drives, so one that does not is coming too.
 """
 
 from __future__ import annotations
@@ -82,7 +79,7 @@ class Feelforce(Module):
         pincer_near: float = 1.5  # both jaws of a pincer nearer than this [m]
         follow_moved: float = 0.1  # something keeping up is judged when the robot drove this far [m]
         follow_spread: float = 0.15  # and both beams of the end it drove away from see it this alike [m]
-        pincer_turn: float = 0.15  # and judged on beams swung less than this off where they were compared [rad]
+        pincer_turn: float = 0.1  # and judged on beams swung less than this off where they were compared [rad]
         pincer_persist: float = 0.15  # a pincer seen this long [s] (gaps up to ``pincer_gap``) is acted on
         pincer_gap: float = 0.1
         pincer_hold: float = 1.0  # and its push kept this long after it was last seen [s]
@@ -219,21 +216,21 @@ class Feelforce(Module):
             if judged.steady
             else []
         )
-        line, felt = None, 0.0  # the direction of the line the robot must step out of, and how hard
+        jaws, felt = None, 0.0
         for (a1, d1, c1, k1), (a2, d2, c2, k2) in itertools.combinations(jaw, 2):
             if not (k1 or k2) or abs(wrap_angle(a1 - a2)) < math.radians(self.p.pincer):
                 continue
-            f = sum(self.squeeze(d, c) for d, c in ((d1, c1), (d2, c2)))
-            if f > felt:  # the line through the two: from one to the other
-                line, felt = math.atan2(math.sin(a1) - math.sin(a2), math.cos(a1) - math.cos(a2)), f
-        chasers = [(a, d, c) for a, d, c, coming in jaw if not coming]
-        if line is None and chasers:  # one keeping up, alone: its line is the one the robot flees along
-            a, d, c = min(chasers, key=lambda j: j[1])
-            line, felt = a, self.squeeze(d, c)
-        if line is not None:
+            f = sum(
+                self.p.gain / max(d - c * self.p.pincer_lookahead, self.p.floor) ** 2 for d, c in ((d1, c1), (d2, c2))
+            )
+            if f > felt:
+                jaws, felt = (a1, a2), f
+        if jaws is not None:
             since = self.seen[0] if self.seen is not None and now - self.seen[1] <= self.p.pincer_gap else now
             self.seen = (since, now)
-        if line is not None and now - since >= self.p.pincer_persist and odo is not None:
+        if jaws is not None and now - since >= self.p.pincer_persist and odo is not None:
+            # square to the line through the two: the bisector of one and the opposite of the other, turned
+            line = math.atan2(math.sin(jaws[0]) - math.sin(jaws[1]), math.cos(jaws[0]) - math.cos(jaws[1]))
             sides = (wrap_angle(line + math.pi / 2), wrap_angle(line - math.pi / 2))
             if self.aside is not None and now - self.aside[2] <= self.p.pincer_hold:
                 held = self.aside[0]
@@ -245,10 +242,6 @@ class Feelforce(Module):
             return None
         side, felt = self.aside[0] - odo.theta, self.aside[1]
         return (felt * math.cos(side), felt * math.sin(side))
-
-    def squeeze(self, d: float, c: float) -> float:
-        """How hard a jaw at range ``d`` closing at ``c`` pushes: felt where it will be ``pincer_lookahead`` on."""
-        return self.p.gain / max(d - c * self.p.pincer_lookahead, self.p.floor) ** 2
 
     def room(self, ring: Sonar, angle: float) -> float:
         """How much floor the sonars facing ``angle`` (within 60°) see, each echo up to ``near``."""

@@ -512,26 +512,23 @@ def test_feelforce_caught_between_two_things_coming_pushes_aside_to_the_side_wit
     assert ff.m.state == "feeling", "and let go when the pincer has not been seen for pincer_hold"
 
 
-def test_feelforce_steps_a_fleeing_robot_out_of_the_line_of_a_thing_keeping_up_with_it() -> None:
+def test_feelforce_feels_a_thing_keeping_up_with_a_fleeing_robot_as_coming() -> None:
     """Driving away from something as fast as it comes, no beam sees it closing; a still thing behind
-    falls back. Felt only where it is, the flight from it would end the moment it worked; fled along its
-    line, it is never got away from. So it pushes square to that line, to the side with more room."""
+    falls back. Felt only where it is, the flight from it would end the moment it worked."""
 
-    def flee(behind: float) -> tuple[Force, str]:
+    def flee(behind: float) -> tuple[float, str]:
         ff = Script(load_node("feelforce")())
         f = Force(0.0, 0.0)
         for k in range(15):  # the robot drives off at 0.3 m/s; behind it (165° and 195°) the thing's range
             t = k * 0.05
             d = 0.8 - behind * t
-            # a wall 0.8 m off on the left (75° and 105°), open floor on the right
-            sonar = ring(s5=d, s6=d, s2=0.8, s3=0.8)
-            f = ff.step(t, sonar=sonar, odometry=odo(x=0.3 * t, s=0.3 * t))["force"]  # type: ignore[assignment]
-        return f, ff.m.state
+            f = ff.step(t, sonar=ring(s5=d, s6=d), odometry=odo(x=0.3 * t, s=0.3 * t))["force"]  # type: ignore[assignment]
+        return math.hypot(f.x, f.y), ff.m.state  # type: ignore[attr-defined]
 
-    (kept, state), (post, still) = flee(behind=0.0), flee(behind=-0.3)
-    assert state == "pinched" and still == "feeling"
-    assert kept.y < -1.2 and abs(kept.y) > abs(kept.x), "out of its line, to the right, where the room is"
-    assert math.hypot(post.x, post.y) < 1.2, "the post falling behind makes nobody flee"
+    kept, state = flee(behind=0.0)
+    post, still = flee(behind=-0.3)
+    assert state == "approached" and still == "feeling"
+    assert kept > 1.2 > post, "the one keeping up makes RUNAWAY flee on; the post falling behind does not"
 
 
 def test_feelforce_takes_sonar_noise_for_no_approach_and_a_slow_mover_for_one() -> None:
