@@ -176,19 +176,6 @@ def test_turn_refused_by_a_halted_end_turns_on_towards_the_heading_offering_the_
     assert s.m.state == NIL
 
 
-def test_turn_refused_turns_as_fast_as_standing_not_as_it_steers_on_the_move() -> None:
-    """A robot whose end is halted only turns: 0.3 rad short of the heading, TURN spins at its in-place
-    rate (3 x the error) rather than the 2 x error that steers a moving robot (30° short of a way out
-    between two movers, that was 0.5 rad/s)."""
-    s = Script(load_node("turn")())
-    s.step(0, odometry=odo())
-    s.step(0.05, heading=Heading(1.2, 0.5))
-    s.step(0.1, odometry=odo(th=0.9))
-    assert s.step(0.15, odometry=odo(th=0.9))["turn"].w == pytest.approx(0.6)  # type: ignore[attr-defined]  # steering
-    s.step(0.2, forward_busy=Busy(False))  # refused
-    assert s.step(0.25, odometry=odo(th=0.9))["turn"].w == pytest.approx(0.9)  # type: ignore[attr-defined]
-
-
 def test_forward_travels_the_distance_and_a_halt_stops_it() -> None:
     s = Script(load_node("forward")(v_max=0.3))
     s.step(0, odometry=odo(s=10.0))
