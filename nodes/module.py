@@ -184,13 +184,7 @@ def clear_way(ring: Sonar | None, angle: float, clearance: float, widest: float)
     (nose or tail first), the pair of sonars either side of that end, which COLLIDE watches, sees
     nothing nearer than ``clearance``. ``angle`` itself when that way is clear, when no way within
     ``widest`` [rad] of it is (fleeing into something that halts the robot is standing still), or with
-    no sonar frame yet.
-
-    Facing ``angle``, the end's two sonars look half a spacing either side of it, and their cones
-    overlap those of every sonar now within one and a half spacings of it: three beams, unless it lies
-    exactly between two. So ``angle`` is clear when all of those are; otherwise the way is the nearest
-    one exactly between two clear sonars, which the end, turned to it, sees just as they do now (a way
-    judged on two beams and faced a little off was halted by what the third saw, and the robot stood)."""
+    no sonar frame yet."""
     if ring is None or len(ring.ranges) < 2:
         return angle
     ranges, angle0, n = ring.ranges, ring.angle0, len(ring.ranges)
@@ -199,8 +193,8 @@ def clear_way(ring: Sonar | None, angle: float, clearance: float, widest: float)
     def clear(k: int) -> bool:  # the way between sonar k and k+1
         return min(ranges[k % n], ranges[(k + 1) % n]) >= clearance
 
-    overlapping = [j for j in range(n) if abs(wrap_angle(angle0 + j * step - angle)) < 1.5 * step - 1e-6]
-    if all(ranges[j] >= clearance for j in overlapping):
+    k = math.floor((angle - angle0) / step + 0.5) - 1  # the boundary nearest ``angle`` lies after sonar k
+    if clear(k):
         return angle
     best: tuple[float, float] | None = None
     for j in range(n):

@@ -42,8 +42,7 @@ class Turn(Module):
         commit: float = 0.5  # once turning, keep the target this long before taking a new one [s]
         reverse: bool = True  # take a heading behind the robot tail first
         hysteresis: float = 0.35  # keep the current end in front until a heading is this far past abeam [rad]
-        aligned: float = 0.1  # refused this close to the heading [rad], TURN is done (a way between two
-        # sonars, faced a sonar cone off, is still halted by the beam beside it)
+        aligned: float = 0.25  # refused this close to the heading [rad], TURN is done
         reoffer: float = 0.1  # and offer it the leg again this often as the end turns [s]
 
     def reset(self) -> None:
@@ -75,11 +74,6 @@ class Turn(Module):
     def steer(self, err: float, limit: float) -> Velocity:
         """The turn rate that steers towards the heading while FORWARD drives, never over ``limit``."""
         return Velocity(0.0, max(-limit, min(limit, self.p.hold_gain * err)))
-
-    def spin(self, err: float) -> Velocity:
-        """The turn rate in place towards the heading: fast while far, never so slow the wheels stall."""
-        w = max(self.p.w_min, min(self.p.w_max, self.p.gain * abs(err)))
-        return Velocity(0.0, math.copysign(w, err))
 
     def step(self, ports: Ports, now: float) -> Outputs:
         odo = ports.get("odometry", Odometry)
@@ -134,11 +128,10 @@ class Turn(Module):
                 out["forward"] = Distance(self.direction * self.distance)
                 out["turn"] = self.steer(err, self.p.w_hand)
             else:
-                out["turn"] = self.spin(err)
+                w = max(self.p.w_min, min(self.p.w_max, self.p.gain * abs(err)))
+                out["turn"] = Velocity(0.0, math.copysign(w, err))
         elif self.state == "holding":
-            if ports.new("odometry") and self.refused:
-                out["turn"] = self.spin(err)  # its end cannot drive: it only turns, so as fast as standing
-            elif ports.new("odometry"):
+            if ports.new("odometry"):
                 out["turn"] = self.steer(err, self.p.w_max)
         elif was != NIL:
             out["turn"] = Velocity(0.0, 0.0)

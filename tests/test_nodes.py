@@ -87,19 +87,6 @@ def test_runaway_caught_between_a_wall_ahead_and_something_behind_runs_the_neare
     assert s.step(0.5, force=Force(2.0, 0.0))["heading"].angle == pytest.approx(0.0)  # type: ignore[attr-defined]
 
 
-def test_a_way_faced_off_the_line_between_two_sonars_is_clear_only_if_the_beam_beside_them_is() -> None:
-    """Facing 10° left, the nose's two sonars look at 25° and -5°, and the first of them overlaps the
-    beam at 45°: a post there, 0.4 m off, halts the robot (COLLIDE), though the two beams either side
-    of 10° see nothing. So the way is the line between those two, which the nose, turned to it, sees
-    just as they do now."""
-    s = Script(load_node("runaway")(threshold=1.0, clearance=0.6, widest=120.0))
-    f = Force(2.0 * math.cos(math.radians(10)), 2.0 * math.sin(math.radians(10)))
-    s.step(0, sonar=ring())
-    assert s.step(0.1, force=f)["heading"].angle == pytest.approx(math.radians(10))  # type: ignore[attr-defined]
-    s.step(0.2, sonar=ring(s1=0.4))
-    assert s.step(0.3, force=f)["heading"].angle == pytest.approx(0.0, abs=1e-9)  # type: ignore[attr-defined]
-
-
 def test_collide_halts_while_something_is_in_front_then_releases() -> None:
     s = Script(load_node("collide")(distance=0.4))
     assert s.step(0, sonar=ring(s1=0.1)) == {}  # 45° is not in the path
@@ -166,7 +153,7 @@ def test_turn_refused_by_a_halted_end_turns_on_towards_the_heading_offering_the_
     s.step(0.4, forward_busy=Busy(True))  # the nose came clear: it drives
     out = s.step(0.6, odometry=odo(th=1.1, s=0.1), forward_busy=Busy(False))  # halted 0.1 m into 0.5 m
     assert s.m.state == "holding" and out["turn"].w > 0  # type: ignore[attr-defined]
-    s.step(0.8, odometry=odo(th=1.45, s=0.1))
+    s.step(0.8, odometry=odo(th=1.4, s=0.1))
     out = s.step(0.9, forward_busy=Busy(False))  # facing the heading, and refused
     assert s.m.state == NIL and out["busy"] == Busy(False)
     # halted after most of its leg is a leg done, whatever the error: no turn in place
