@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import time
 from collections.abc import Iterator
+from contextlib import closing
 from pathlib import Path
 
 import pytest
@@ -115,8 +116,7 @@ def test_encoders_roll_over_without_a_jump(emu: Create2Emulator) -> None:
     # the counts are set before the base connects: set while it streams, a frame from before them could
     # be the first one read, and the step to 32700 counted as travel (seen once in CI: 32903 ticks)
     emu.set_counts(32700, 32700)
-    base = Create2Base(emu.path)
-    try:
+    with closing(Create2Base(emu.path)) as base:
         assert pump(base, lambda: base.last is not None)
         assert base.last is not None
         start = base.last.encoders[0]
@@ -125,8 +125,6 @@ def test_encoders_roll_over_without_a_jump(emu: Create2Emulator) -> None:
         travelled = base.last.encoders[0] - start
         assert 60 < travelled < 2000  # ticks gone by, counted across the wrap, not -65536
         assert abs(base.odo.theta) < 0.05
-    finally:
-        base.close()
 
 
 def test_a_bump_is_reported_and_does_not_change_the_mode(emu: Create2Emulator, base: Create2Base) -> None:
