@@ -172,14 +172,15 @@ def test_adapter_watchdog_stops_the_device(rig: Rig, router: Procs, bus: Bus) ->
     assert first_zero - last_moving <= 0.3 + 0.05 + 1e-6
     if rig.speed() is not None:
         assert until(lambda: abs(rig.speed() or 0.0) < 1e-6)  # and the device really stopped
-    assert wait_for_status(bus, "robot", lambda s: s.counters["watchdog_stops"] == 1)
+    stopped = wait_for_status(bus, "robot", lambda s: s.counters["watchdog_stops"] == 1)
+    assert stopped is not None
     # a command that ends in zero and then falls silent (TURN or FORWARD done) is no fault
     quiet = Driver(bus, 0.0)
     quiet.seq = d.seq + 1
     quiet.start()
     try:
-        n = len(motors.items)
-        assert motors.wait(lambda items: len(items) > n + 2)
+        # the adapter has heard the zeros (its motors output is no proof: it publishes one every poll)
+        assert wait_for_status(bus, "robot", lambda s: s.counters["in"] >= stopped.counters["in"] + 2)
     finally:
         quiet.halt.set()
         quiet.join()

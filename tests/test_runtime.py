@@ -16,7 +16,7 @@ import pytest
 from conftest import Inbox, Procs
 
 from subsume.bus import keys
-from subsume.bus.messages import Clock, Force, Header, Heading, Signal, encode
+from subsume.bus.messages import Clock, Force, Header, Heading, Signal, Status, encode
 from subsume.bus.session import Bus
 
 
@@ -77,11 +77,14 @@ def test_a_module_process_steps_on_input_and_honours_inhibit_and_reset(router: P
     assert p.poll() is None
 
 
-def wait_for_status(bus: Bus, name: str, pred, timeout: float = 5.0) -> bool:  # type: ignore[no-untyped-def]
+def wait_for_status(bus: Bus, name: str, pred, timeout: float = 5.0) -> Status | None:  # type: ignore[no-untyped-def]
+    """The first status ``name`` beats after now that satisfies ``pred``; None if none does in time."""
     box = Inbox()
     sub = bus.subscribe(keys.status("robot", name), box)
     try:
-        return box.wait(lambda items: any(pred(m) for _, _, m in items), timeout)
+        if not box.wait(lambda items: any(pred(m) for _, _, m in items), timeout):
+            return None
+        return next(m for _, _, m in box.items if pred(m))  # type: ignore[misc]
     finally:
         sub.undeclare()
 
