@@ -46,10 +46,12 @@ from .module import Module, Outputs, Ports, wrap_angle
 
 class Judged(NamedTuple):
     """What a window of sonar frames says of each echo: its speed towards the robot where it is coming
-    (0 elsewhere), and the speed of something keeping up behind."""
+    (0 elsewhere), the speed of something keeping up behind, and whether the beams swung hardly at all
+    off the directions they were compared in."""
 
     coming: list[float]
     following: list[float]
+    steady: bool
 
 
 class Feelforce(Module):
@@ -77,10 +79,10 @@ class Feelforce(Module):
         pincer_near: float = 1.5  # both jaws of a pincer nearer than this [m]
         follow_moved: float = 0.1  # something keeping up is judged when the robot drove this far [m]
         follow_spread: float = 0.15  # and both beams of the end it drove away from see it this alike [m]
+        pincer_turn: float = 0.1  # and judged on beams swung less than this off where they were compared [rad]
         pincer_persist: float = 0.15  # a pincer seen this long [s] (gaps up to ``pincer_gap``) is acted on
         pincer_gap: float = 0.1
         pincer_hold: float = 1.0  # and its push kept this long after it was last seen [s]
-        pincer_off: float = 0.15  # off the jaws' line by more than this [m], the robot steps out on its own side
 
     def reset(self) -> None:
         super().reset()
@@ -104,8 +106,8 @@ class Feelforce(Module):
         while now - self.recent[0][0] > self.p.settle:
             self.recent.popleft()
         if odo is None or (base := self.baseline(odo, now, n)) is None:
-            return Judged(out, following)  # the beams swept round: their ranges are of other things
-        t0, old, odo0 = base
+            return Judged(out, following, False)  # the beams swept round: their ranges are of other things
+        t0, old, odo0, swept = base
         dt = now - t0
         moved = (odo.x - odo0.x) * math.cos(odo0.theta) + (odo.y - odo0.y) * math.sin(odo0.theta)
         moving = math.hypot(odo.x - odo0.x, odo.y - odo0.y) > self.p.still
@@ -132,12 +134,12 @@ class Feelforce(Module):
                     out[i] = c
         if abs(moved) >= self.p.follow_moved:
             self.followers(ring, old, moved, dt, following)
-        return Judged(out, following)
+        return Judged(out, following, swept <= self.p.pincer_turn)
 
-    def baseline(self, odo: Odometry, now: float, n: int) -> tuple[float, tuple[float, ...], Odometry] | None:
+    def baseline(self, odo: Odometry, now: float, n: int) -> tuple[float, tuple[float, ...], Odometry, float] | None:
         """What each beam saw where it looks now, from the oldest frame of the window (at least half of
-        it old) from which the robot turned by a whole number of sonar spacings, give or take ``sweep``.
-        None when in every frame the beams looked elsewhere.
+        it old) from which the robot turned by a whole number of sonar spacings, give or take ``sweep``;
+        with the swing left over. None when in every frame the beams looked elsewhere.
 
         A beam's cone now lies within two of that frame's cones: the one that many beams round and its
         neighbour on the side of the swing left over. A sonar returns the nearest echo in its cone, so a
@@ -151,9 +153,10 @@ class Feelforce(Module):
                 continue
             turned = wrap_angle(odo.theta - odo0.theta)
             k = round(turned / spacing)
-            if abs(turned - k * spacing) <= self.p.sweep:
+            swept = abs(turned - k * spacing)
+            if swept <= self.p.sweep:
                 side = 1 if turned > k * spacing else -1
-                return t0, tuple(min(old[(i + k) % n], old[(i + k + side) % n]) for i in range(n)), odo0
+                return t0, tuple(min(old[(i + k) % n], old[(i + k + side) % n]) for i in range(n)), odo0, swept
         return None
 
     def followers(self, ring: Sonar, old: tuple[float, ...], moved: float, dt: float, out: list[float]) -> None:
@@ -177,7 +180,7 @@ class Feelforce(Module):
             return {}
         n = len(ring.ranges)
         odo = ports.get("odometry", Odometry)
-        judged = self.judge(ring, odo, now) if self.p.lookahead > 0 else Judged([0.0] * n, [0.0] * n)
+        judged = self.judge(ring, odo, now) if self.p.lookahead > 0 else Judged([0.0] * n, [0.0] * n, False)
         closing = [max(c, k) for c, k in zip(judged.coming, judged.following, strict=True)]
         fx = fy = 0.0
         for i, d in enumerate(ring.ranges):
@@ -198,40 +201,40 @@ class Feelforce(Module):
     def pincer_push(self, ring: Sonar, judged: Judged, odo: Odometry | None, now: float) -> tuple[float, float] | None:
         """The push square to the line of two things closing from opposite sides, or None.
 
-        One jaw is coming, the other coming too or keeping up; both within ``pincer_near``, judged as
-        every echo is, on beams compared with what looked where they look now, so a turning robot is
-        caught too (asked for a swing under 0.1 rad where the comparison allows 0.15, a robot turning
-        slowly between two movers saw its pincer in scattered frames only, and too late). A pincer is
-        acted on once it has been seen for ``pincer_persist`` (one frame's two echoes are not yet two
-        things); the push, and its side, are then kept in the odometry frame for ``pincer_hold``,
-        through the frames in which the robot turns aside and its echoes are not judged."""
-        jaw = [  # (sonar, range, speed, whether coming rather than keeping up)
-            (i, ring.ranges[i], max(c, k), c > 0)
-            for i, (c, k) in enumerate(zip(judged.coming, judged.following, strict=True))
-            if (c > 0 or k > 0) and ring.ranges[i] < self.p.pincer_near
-        ]
+        One jaw is coming, the other coming too or keeping up; both within ``pincer_near``, judged on
+        beams that swung hardly at all off the directions they were compared in (swinging, they sweep
+        across surfaces). A pincer is acted on once it has been seen for ``pincer_persist`` (one frame's
+        two echoes are not yet two things); the push, and its side, are then kept in the odometry frame
+        for ``pincer_hold``, through the frames in which the robot turns aside and its echoes are not
+        judged so."""
+        jaw = (  # (bearing, range, speed, whether coming rather than keeping up)
+            [
+                (ring.bearing(i), ring.ranges[i], max(c, k), c > 0)
+                for i, (c, k) in enumerate(zip(judged.coming, judged.following, strict=True))
+                if (c > 0 or k > 0) and ring.ranges[i] < self.p.pincer_near
+            ]
+            if judged.steady
+            else []
+        )
         jaws, felt = None, 0.0
-        for (i1, d1, c1, k1), (i2, d2, c2, k2) in itertools.combinations(jaw, 2):
-            if not (k1 or k2) or abs(wrap_angle(ring.bearing(i1) - ring.bearing(i2))) < math.radians(self.p.pincer):
+        for (a1, d1, c1, k1), (a2, d2, c2, k2) in itertools.combinations(jaw, 2):
+            if not (k1 or k2) or abs(wrap_angle(a1 - a2)) < math.radians(self.p.pincer):
                 continue
             f = sum(
                 self.p.gain / max(d - c * self.p.pincer_lookahead, self.p.floor) ** 2 for d, c in ((d1, c1), (d2, c2))
             )
             if f > felt:
-                jaws, felt = (i1, i2), f
+                jaws, felt = (a1, a2), f
         if jaws is not None:
             since = self.seen[0] if self.seen is not None and now - self.seen[1] <= self.p.pincer_gap else now
             self.seen = (since, now)
         if jaws is not None and now - since >= self.p.pincer_persist and odo is not None:
-            (x1, y1), (x2, y2) = (self.spot(ring, judged, i) for i in jaws)
-            line = math.atan2(y1 - y2, x1 - x2)
+            # square to the line through the two: the bisector of one and the opposite of the other, turned
+            line = math.atan2(math.sin(jaws[0]) - math.sin(jaws[1]), math.cos(jaws[0]) - math.cos(jaws[1]))
             sides = (wrap_angle(line + math.pi / 2), wrap_angle(line - math.pi / 2))
-            off = x2 * math.sin(line) - y2 * math.cos(line)  # how far the robot is off their line, to the first side
             if self.aside is not None and now - self.aside[2] <= self.p.pincer_hold:
                 held = self.aside[0]
                 side = min(sides, key=lambda a: abs(wrap_angle(a + odo.theta - held)))
-            elif abs(off) > self.p.pincer_off:
-                side = sides[0] if off > 0 else sides[1]
             else:
                 side = max(sides, key=lambda a: self.room(ring, a))
             self.aside = (wrap_angle(side + odo.theta), felt, now)
@@ -239,21 +242,6 @@ class Feelforce(Module):
             return None
         side, felt = self.aside[0] - odo.theta, self.aside[1]
         return (felt * math.cos(side), felt * math.sin(side))
-
-    def spot(self, ring: Sonar, judged: Judged, i: int) -> tuple[float, float]:
-        """Where the jaw sonar ``i`` sees is: a thing in two cones is between them (seen by one sonar
-        only, its bearing is known to half a spacing, 0.26 m at 1 m off), so the neighbours that see it
-        closing too, at a range alike, are averaged in."""
-        n = len(ring.ranges)
-        seen = [
-            j
-            for j in ((i - 1) % n, i, (i + 1) % n)
-            if (judged.coming[j] > 0 or judged.following[j] > 0)
-            and abs(ring.ranges[j] - ring.ranges[i]) <= self.p.follow_spread
-        ]
-        x = sum(ring.ranges[j] * math.cos(ring.bearing(j)) for j in seen) / len(seen)
-        y = sum(ring.ranges[j] * math.sin(ring.bearing(j)) for j in seen) / len(seen)
-        return x, y
 
     def room(self, ring: Sonar, angle: float) -> float:
         """How much floor the sonars facing ``angle`` (within 60°) see, each echo up to ``near``."""
