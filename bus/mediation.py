@@ -122,6 +122,15 @@ class Plan:
     inhibits: dict[str, list[tuple[str, float]]] = field(default_factory=dict)  # inhibitor port -> [(target, T)]
     kinds: dict[str, str] = field(default_factory=dict)  # sink -> expected message kind
 
+    def rows(self, now: float) -> list[tuple[str | int | float, ...]]:
+        """Each mediated input at ``now``, as a mediator's ``Wires`` heartbeat reports it: sink, the
+        source in control ("" if none), time left of its hold, passed, suppressed, inhibited, dropped."""
+        out: list[tuple[str | int | float, ...]] = []
+        for sink, mi in sorted(self.inputs.items()):
+            who, left = mi.controller(now)
+            out.append((sink, who, round(left, 4), mi.passed, mi.suppressed, mi.inhibited, mi.dropped))
+        return out
+
     def dispatch(self, src: str, kind: str, now: float) -> list[tuple[str, str]]:
         """A valid message of ``kind`` from output ``src`` at ``now``: apply the inhibitions it carries,
         then decide its fate on every mediated input it feeds. Returns [(sink, fate)]."""

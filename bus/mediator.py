@@ -116,12 +116,7 @@ class Mediator(BusProcess):
 
     def rows(self) -> list[tuple[str | int | float, ...]]:
         with self._lock:
-            now = self.clock.now()
-            out: list[tuple[str | int | float, ...]] = []
-            for sink, mi in sorted(self.plan.inputs.items()):
-                who, left = mi.controller(now)
-                out.append((sink, who, round(left, 4), mi.passed, mi.suppressed, mi.inhibited, mi.dropped))
-            return out
+            return self.plan.rows(self.clock.now())
 
     def step(self) -> float | None:
         msg = Wires(self.host, tuple(self.rows()))

@@ -70,7 +70,11 @@ class Lockstep:
         for r in system.resets:
             self.resets[r.by].append(r.module)
         self.cmd: dict[str, tuple[float, float, float]] = {}
-        self.taps: list[Callable[[float, str, Message], None]] = []
+        # observers (tests, a recorder): every message sent (source port, message, header); each mediated
+        # delivery (sink, message, header); each module's step (whether reset first, what was new where)
+        self.taps: list[Callable[[float, str, Message, Header], None]] = []
+        self.pass_taps: list[Callable[[float, str, Message, Header], None]] = []
+        self.step_taps: list[Callable[[float, str, bool, list[tuple[str, str, int]]], None]] = []
         self.seq = 0
 
     def kill(self, module: str) -> None:
@@ -86,14 +90,16 @@ class Lockstep:
         inst.alive = True
 
     def _deliver(self, src: str, msg: Message) -> None:
-        for tap in self.taps:
-            tap(self.t, src, msg)
         hdr = Header(src.split(".")[0], self.seq, self.t)
         self.seq += 1
+        for tap in self.taps:
+            tap(self.t, src, msg, hdr)
         targets = list(self.direct.get(src, []))
         for sink, fate in self.plan.dispatch(src, msg.kind, self.t):
             if fate == PASSED:
                 targets.append(tuple(sink.split(".")))  # type: ignore[arg-type]
+                for passed in self.pass_taps:
+                    passed(self.t, sink, msg, hdr)
         for mod, port in targets:
             if self.latency > 0:
                 heapq.heappush(self.in_flight, (self.t + self.latency, next(self.sent), mod, port, msg, hdr))
@@ -137,6 +143,9 @@ class Lockstep:
                 if not (inst.pending or due or inst.reset):
                     continue
                 busy = True
+                for stepped in self.step_taps:
+                    new = [(port, slot.header.src, slot.header.seq) for port, slot in inst.pending.items()]
+                    stepped(self.t, inst.name, inst.reset, new)
                 if inst.reset:
                     inst.module.reset()
                     inst.reset = False

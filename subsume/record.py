@@ -11,16 +11,22 @@ kept all the same, on its key's channel (or one without a schema), and counted.
 from __future__ import annotations
 
 import json
+import math
 import threading
 import time
 from collections import Counter
+from collections.abc import Callable
 from pathlib import Path
-from typing import IO, Any
+from typing import IO, TYPE_CHECKING, Any
 
 from .bus import keys
-from .bus.messages import KINDS, json_schema, peek_kind
+from .bus.messages import KINDS, Header, Journal, Message, Odometry, Status, Wires, encode, json_schema, peek_kind
+
+if TYPE_CHECKING:
+    from .lockstep import Lockstep
 
 ENCODING = "msgpack"
+WIRES_EVERY = 0.2  # [s] a mediator's heartbeat
 CHUNK = 64 * 1024  # bytes of messages per chunk: what a kill -9 may lose at most (plus the open chunk)
 
 
@@ -28,7 +34,13 @@ class McapRecorder:
     """Subscribes to ``patterns`` on ``bus`` and writes every sample to ``out``."""
 
     def __init__(
-        self, bus: Any, out: IO[bytes], patterns: list[str], metadata: dict[str, str], chunk: int = CHUNK
+        self,
+        bus: Any,
+        out: IO[bytes],
+        patterns: list[str],
+        metadata: dict[str, str],
+        chunk: int = CHUNK,
+        clock: Callable[[], int] = time.time_ns,
     ) -> None:
         from mcap.writer import CompressionType, Writer
 
@@ -41,6 +53,7 @@ class McapRecorder:
         self.seq: Counter[str] = Counter()
         self.counts: Counter[str] = Counter()
         self.closed = False
+        self.clock = clock  # log time [ns]: arrival, by the wall clock (or a lock-step run's sim clock)
         for p in patterns:
             bus.subscribe(p, self._on)
 
@@ -56,7 +69,7 @@ class McapRecorder:
         return self.schemas[name]
 
     def _on(self, key: str, payload: bytes) -> None:
-        now = time.time_ns()
+        now = self.clock()
         kind, stamp = peek_kind(payload)
         with self.lock:
             if self.closed:
@@ -78,6 +91,78 @@ class McapRecorder:
             if not self.closed:
                 self.closed = True
                 self.w.finish()
+
+
+class LockstepRecorder:
+    """A lock-step run recorded as the processes' bus would carry it, so that ``info``, ``plot``,
+    ``export`` and ``replay --into`` read it as they read a recording of the processes: each module's
+    outputs on its ``out`` key (the robot's sensor frames on the robot's) with the header the executor
+    gave it, each mediated delivery on the sink's ``in`` key, each module's step on its journal key,
+    the simulator's ground truth on ``sim/pose``, each module's state as a status heartbeat when it
+    changes (and every second), and who controls each mediated wire as a mediator's heartbeat says
+    it (every 0.2 s); log time is sim time. A bench's worst run, run again so, is the same run."""
+
+    def __init__(self, steps: Lockstep, out: IO[bytes], robot: str, meta: dict[str, str]) -> None:
+        self.robot, self.t = robot, 0.0
+        self._put: Callable[[str, bytes], None] | None = None
+        self._seq: Counter[str] = Counter()
+        self._said: dict[str, tuple[str, float]] = {}
+        self._wires_at = -math.inf
+        self.rec = McapRecorder(self, out, default_patterns(robot), meta, clock=lambda: round(self.t * 1e9))
+        steps.taps.append(self._sent)
+        steps.pass_taps.append(self._passed)
+        steps.step_taps.append(self._stepped)
+
+    def subscribe(self, _pattern: str, callback: Callable[[str, bytes], None]) -> None:
+        """The recorder's bus: every message this recorder puts goes to it."""
+        self._put = callback
+
+    def _send(self, key: str, src: str, msg: Message) -> None:
+        self._seq[key] += 1
+        self._put_as(key, msg, Header(src, self._seq[key], self.t))
+
+    def _put_as(self, key: str, msg: Message, header: Header) -> None:
+        assert self._put is not None
+        self._put(key, encode(msg, header))
+
+    def _sent(self, t: float, src: str, msg: Message, header: Header) -> None:
+        module, port = src.split(".", 1)
+        self.t = t
+        self._put_as(keys.out(self.robot, module, port), msg, header)
+
+    def _passed(self, t: float, sink: str, msg: Message, header: Header) -> None:
+        """A mediated delivery, on the sink's ``in`` key, as its mediator re-publishes it."""
+        module, port = sink.split(".", 1)
+        self._put_as(keys.mediated(self.robot, module, port), msg, header)
+
+    def _stepped(self, t: float, module: str, reset: bool, new: list[tuple[str, str, int]]) -> None:
+        """A module's step, journalled as its runner journals it: ``replay --into`` then gives the
+        module exactly what it had."""
+        self.t = t
+        self._send(keys.journal(self.robot, module), module, Journal(t, reset, False, tuple(new)))
+
+    def frame(self, steps: Lockstep) -> None:
+        """After each frame: the ground truth, and the states that changed."""
+        sim = steps.base.sim
+        self.t = sim.t
+        (x, y), th = sim.body.position, sim.body.angle
+        cv, cw = steps.base.last_command
+        self._send(keys.sim(self.robot, "pose"), "sim", Odometry(x, y, th, sim.collisions, cv, cw))
+        for name, inst in steps.insts.items():
+            state = inst.module.state if inst.alive else "killed"
+            said = self._said.get(name)
+            if said is None or said[0] != state or self.t - said[1] >= 1.0:
+                self._said[name] = (state, self.t)
+                node = steps.system.modules[name].node
+                st = Status(name, node, "robot", "lockstep", 0, 0.0, state, {}, "", "")
+                self._send(keys.status(self.robot, name), name, st)
+        if self.t - self._wires_at >= WIRES_EVERY - 1e-9:
+            self._wires_at = self.t
+            wires = Wires("robot", tuple(steps.plan.rows(self.t)))
+            self._send(keys.status(self.robot, "wires@robot"), "mediator@robot", wires)
+
+    def close(self) -> None:
+        self.rec.close()
 
 
 def default_patterns(robot: str) -> list[str]:

@@ -68,15 +68,28 @@ def make_worlds(out: Path, count: int, seed: int, kinds: Iterable[str]) -> list[
     return made
 
 
-def run_lockstep(job: Job) -> tuple[dict[str, Any], dict[str, Any]]:
+def run_lockstep(job: Job, record: str | None = None, noise: bool = True) -> tuple[dict[str, Any], dict[str, Any]]:
+    """One run in the lock-step executor, scored; with ``record``, recorded into that MCAP file as
+    the processes' bus would carry it (``record.LockstepRecorder``)."""
+    from . import record as rec
     from . import wiring
     from .hardware.simbase import sim_base
     from .lockstep import Lockstep
     from .sim import score
 
     w = worlds.load(job.world)
-    L = Lockstep(wiring.load(job.system), sim_base(w, seed=job.seed), latency=job.latency)
-    L.run(job.duration)
+    system = wiring.load(job.system)
+    L = Lockstep(system, sim_base(w, seed=job.seed, noise=noise), latency=job.latency)
+    if record is None:
+        L.run(job.duration)
+    else:
+        meta = rec.metadata(system.robot, job.system, world=job.world, seed=job.seed, mode="lockstep")
+        with open(record, "wb") as f:
+            r = rec.LockstepRecorder(L, f, system.robot, meta)
+            try:
+                L.run(job.duration, r.frame)
+            finally:
+                r.close()  # what ran so far stays readable, even when a module raised
     sim = L.base.sim
     tr = sim.track
     track = {

@@ -61,7 +61,7 @@ def test_lockstep_latency_delays_every_message_by_that_much_and_level0_still_fle
     sent: list[float] = []
     landed: list[float] = []
     L = Lockstep(wiring.load("level0"), sim_base(world.load("flee"), seed=0), latency=0.04)
-    L.taps.append(lambda t, src, _msg: sent.append(t) if src == "runaway.heading" else None)
+    L.taps.append(lambda t, src, _msg, _h: sent.append(t) if src == "runaway.heading" else None)
 
     def watch(L: Lockstep) -> None:
         at = L.t - L.insts["turn"].ports.age("heading", L.t)  # when TURN's heading register was last filled
@@ -85,7 +85,7 @@ def test_an_obstacle_jumping_into_the_path_halts_forward_motion_then_the_robot_t
     L = Lockstep(s, sim_base(world.load("jump"), seed=seed))
     halts: list[tuple[float, float]] = []
     L.taps.append(
-        lambda t, src, m: (
+        lambda t, src, m, _h: (
             halts.append((t, L.base.sim.track.clearance[-1])) if src == "collide.halt" and m.active else None
         )
     )  # type: ignore[attr-defined]
@@ -120,7 +120,7 @@ def test_level2_finds_freeways_and_travels_them() -> None:
     s.modules["wander"].params["seed"] = 1
     L = Lockstep(s, sim_base(world.load("suite"), seed=1))
     seen: dict[str, int] = {}
-    L.taps.append(lambda t, src, m: seen.__setitem__(src, seen.get(src, 0) + 1))
+    L.taps.append(lambda t, src, m, _h: seen.__setitem__(src, seen.get(src, 0) + 1))
     L.run(600.0)
     rep = report(L)
     assert rep["collisions"] == 0
@@ -135,7 +135,7 @@ def test_degradation_kill_and_revive_layers_mid_run() -> None:
     s.modules["wander"].params["seed"] = 2
     L = Lockstep(s, sim_base(world.load("suite"), seed=2))
     heard: list[tuple[float, str]] = []
-    L.taps.append(lambda t, src, m: heard.append((t, src)))
+    L.taps.append(lambda t, src, m, _h: heard.append((t, src)))
     L.run(120.0)
     level2 = [m for m, spec in s.modules.items() if spec.layer == "explore"]
     for m in level2:
@@ -211,7 +211,7 @@ def test_wall_robot_degrades_kill_doors_then_wall() -> None:
     s = wiring.load("doors")
     L = Lockstep(s, sim_base(world.load("suite"), seed=1))
     heard: list[tuple[float, str]] = []
-    L.taps.append(lambda t, src, m: heard.append((t, src)))
+    L.taps.append(lambda t, src, m, _h: heard.append((t, src)))
     L.run(200.0)
     assert any(src == "seek.attract" for _, src in heard)
     for m in ("door", "integrate", "seek", "giveup"):

@@ -141,7 +141,20 @@ def test_bench_results_compared_pool_their_samples_and_show_each(procs: Procs, t
     a, b = tmp_path / "a", tmp_path / "b"
     for out, sample in ((a, "0"), (b, "1")):
         args = ["sim", "bench", "--systems", "level0", "--worlds", "2", "--duration", "5", "--lockstep"]
-        assert procs.run(*args, "--sample", sample, "-o", str(out)).returncode == 0
+        done = procs.run(*args, "--sample", sample, "-o", str(out))
+        assert done.returncode == 0
+    # the bench names its worst run as a command that runs it again: the same run, recorded
+    again = next(line for line in done.stdout.splitlines() if line.startswith("the worst, again and recorded: "))
+    cmd = again.split("subsume ", 1)[1].split()
+    assert cmd[:3] == ["sim", "run", "--lockstep"] and cmd[-2:] == ["--record", "worst.mcap"]
+    rep, mcap = tmp_path / "again.json", tmp_path / "worst.mcap"
+    r = procs.run(*cmd[:-1], str(mcap), "--report", str(rep), "--plot", "")
+    assert r.returncode == 0, r.stderr
+    world = cmd[cmd.index("-w") + 1]
+    row = next(json.loads(x) for x in (b / "runs.jsonl").read_text().splitlines() if json.loads(x)["world"] == world)
+    got = json.loads(rep.read_text())
+    assert (got["path_length_m"], got["collisions"]) == (row["path_length_m"], row["collisions"])
+    assert mcap.stat().st_size > 10_000
     png = tmp_path / "cmp.png"
     r = procs.run("sim", "compare", f"both={a}+{b}", str(a), "--plot", str(png))
     assert r.returncode == 0, r.stderr

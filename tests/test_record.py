@@ -143,3 +143,53 @@ def test_a_replay_puts_the_recorded_payloads_back_in_order_and_a_module_alone_sa
     r = router.run("plot", str(out), "-o", str(png), "--world", "suite")
     assert r.returncode == 0 and "(ground truth)" in r.stdout and png.stat().st_size > 10_000, r.stdout + r.stderr
     assert int(r.stdout.split(", ")[1].split()[0]) > 0, r.stdout  # the mediator's views: the control timeline
+
+
+def test_a_lockstep_run_is_recorded_as_the_processes_bus_carries_it_and_is_the_benchs_run(
+    procs: Procs, tmp_path: Path
+) -> None:
+    """``sim run --lockstep --record``: every module's outputs on its ``out`` key, ground truth, each
+    module's state and each mediated wire's controller, timed by sim time; and the run is the bench's
+    lock-step run of the same world and seed, to the collision."""
+    from subsume import robustness
+
+    out, rep = tmp_path / "ls.mcap", tmp_path / "report.json"
+    args = ("-s", "explore", "-w", "suite", "-d", "20", "--seed", "3", "--report", str(rep), "--plot", "")
+    done = procs.run("sim", "run", "--lockstep", "--record", str(out), *args)
+    assert done.returncode == 0, done.stderr
+    messages, s = record.read(out)
+    assert s["complete"] and s["metadata"]["system"] == "explore" and s["metadata"]["mode"] == "lockstep"
+    ch = s["channels"]
+    for key in (
+        keys.out("robot", "robot", "sonar"),
+        keys.out("robot", "feelforce", "force"),
+        keys.out("robot", "turn", "turn"),
+        keys.sim("robot", "pose"),
+        keys.status("robot", "feelforce"),
+        keys.status("robot", "wires@robot"),
+    ):
+        assert ch[key]["messages"] > 0, key
+    assert ch[keys.out("robot", "robot", "sonar")]["messages"] == 400  # 20 sim-s at 20 Hz: log time is sim time
+    assert 19.0 < s["duration_s"] <= 20.0
+    assert record.control_rows(messages, "robot"), "the mediated wires' controllers, as a mediator says them"
+    felt = {decode(m["data"])[1].state for m in messages if m["key"] == keys.status("robot", "feelforce")}  # type: ignore[attr-defined]
+    assert "feeling" in felt and felt <= {"nil", "feeling", "approached", "pinched"}, felt
+    # the bench's run of the same world and seed
+    score, _ = robustness.run_lockstep(robustness.Job("explore", "suite", "", 3, 20.0))
+    got = json.loads(rep.read_text())
+    for k in ("collisions", "min_clearance_m", "path_length_m", "rooms_visited", "coverage"):
+        assert got[k] == score[k], k
+    assert got["mode"] == "lockstep"
+    # each module replayed alone on its journalled inputs does what it did in the run (TURN's heading
+    # and AVOID's attraction come through the mediation); with a parameter changed it does not
+    for module in ("feelforce", "turn", "avoid"):
+        again = procs.run("replay", str(out), "--into", module)
+        assert again.returncode == 0 and f"{module} reproduces its recorded outputs exactly" in again.stdout, (
+            again.stdout
+        )
+    changed = procs.run("replay", str(out), "--into", "feelforce", "--param", "gain=0.2")
+    assert changed.returncode == 1 and "first difference: force" in changed.stdout, changed.stdout
+    bad = procs.run("sim", "run", "--latency", "0.02", "-d", "5")
+    assert bad.returncode == 2 and "--latency is for --lockstep" in bad.stderr + bad.stdout
+    bad = procs.run("sim", "run", "--lockstep", "-d", "5", "--record", str(tmp_path / "no" / "x.mcap"))
+    assert bad.returncode == 2 and "--record: no folder" in bad.stderr, bad.stderr

@@ -2,10 +2,14 @@
 
 from __future__ import annotations
 
-from typing import Annotated
+import json
+import time
+from pathlib import Path
+from typing import Annotated, Any
 
 import typer
 
+from ..errors import ConfigError
 from . import chaos, deploy, emulate, inspect, processes, systems, up
 from .common import Connect, Listen, Mode, Realtime, RecordOpt, Robot, ZenohConfig, errors, settings
 
@@ -60,6 +64,17 @@ def sim_run(
     plot: Annotated[str | None, typer.Option("--plot", help="Write the Figure-9-style plot here (PNG).")] = "run.png",
     noise: Annotated[bool, typer.Option("--noise/--no-noise", help="Seeded sonar and odometry noise.")] = True,
     track: Annotated[str | None, typer.Option("--track", help="Keep the ground-truth track (JSON) here.")] = None,
+    lockstep: Annotated[
+        bool,
+        typer.Option(
+            "--lockstep",
+            help="Run the same modules and wiring in one process, in lock step with the simulator "
+            "(deterministic: a bench run again; --speed and the bus options do not apply).",
+        ),
+    ] = False,
+    latency: Annotated[
+        float, typer.Option("--latency", help="With --lockstep: sim seconds every message takes (e.g. 0.02).")
+    ] = 0.0,
     port: Annotated[int, typer.Option("--router-port", help="Port of the embedded router; 0 picks a free one.")] = 0,
     logs: Annotated[str | None, typer.Option("--logs", help="Write each process's log to DIR/<name>.log.")] = None,
     realtime: Realtime = True,
@@ -75,24 +90,35 @@ def sim_run(
         raise typer.BadParameter("must be > 0", param_hint="--duration")
     if not 0 < speed < 1e4:
         raise typer.BadParameter("must be > 0", param_hint="--speed")
-    opts = up.Options(
-        system,
-        robot,
-        [],
-        None,
-        port or up.free_port(),
-        "sim",
-        world,
-        seed,
-        speed,
-        duration,
-        track=track,
-        noise=noise,
-        log_dir=logs,
-        realtime=realtime,
-        record=record,
-    )
-    rep = up.run_sim(opts, settings(zenoh_config, mode, connect, listen), report, plot)
+    if latency and not lockstep:
+        raise typer.BadParameter("--latency is for --lockstep: with processes the bus has its own")
+    if not 0 <= latency < 1.0:
+        raise typer.BadParameter("must be in [0, 1) s", param_hint="--latency")
+    if lockstep:
+        rep = _run_lockstep(system, world, seed, duration, latency, noise, report, plot, track, record)
+    else:
+        rep = up.run_sim(
+            up.Options(
+                system,
+                robot,
+                [],
+                None,
+                port or up.free_port(),
+                "sim",
+                world,
+                seed,
+                speed,
+                duration,
+                track=track,
+                noise=noise,
+                log_dir=logs,
+                realtime=realtime,
+                record=record,
+            ),
+            settings(zenoh_config, mode, connect, listen),
+            report,
+            plot,
+        )
     keys = (
         "collisions",
         "min_clearance_m",
@@ -105,10 +131,45 @@ def sim_run(
     )
     for k in keys:
         typer.echo(f"  {k:<18} {rep[k]}")
+    for what, path in (("report", report), ("plot", plot), ("recording", record)):
+        if path:
+            typer.echo(f"{what + ':':<10} {path}")
+
+
+def _run_lockstep(
+    system: str,
+    world: str,
+    seed: int,
+    duration: float,
+    latency: float,
+    noise: bool,
+    report: str | None,
+    plot: str | None,
+    track: str | None,
+    record: str | None,
+) -> dict[str, Any]:
+    """``sim run --lockstep``: the bench's lock-step run (the same seed is the same run), reported,
+    plotted and recorded as a run of the processes is."""
+    from .. import robustness
+    from ..sim import plot as simplot
+    from ..sim import world as worlds
+
+    w = worlds.load(world)
+    for option, path in (("--report", report), ("--plot", plot), ("--track", track), ("--record", record)):
+        if path and not Path(path).resolve().parent.is_dir():
+            raise ConfigError(f"no folder {str(Path(path).parent)!r} to write {path!r} into", entry=option)
+    job = robustness.Job(system, world, "", seed, duration, latency=latency)
+    started = time.monotonic()
+    rep, tr = robustness.run_lockstep(job, record=record, noise=noise)
+    rep["wall_time_s"] = round(time.monotonic() - started, 3)
+    rep["system"], rep["seed"], rep["mode"] = system, seed, "lockstep"
     if report:
-        typer.echo(f"report: {report}")
+        Path(report).write_text(json.dumps(rep, indent=2))
+    if track:
+        Path(track).write_text(json.dumps(tr))
     if plot:
-        typer.echo(f"plot:   {plot}")
+        simplot.save(plot, [(w, tr, f"{system} in {w.name}, seed {seed}, {rep['sim_time_s']:.0f} s (lock-step)")])
+    return rep
 
 
 @sim_app.command("gen")
@@ -206,6 +267,15 @@ def sim_bench(
     summary = robustness.write(rows, root, worst)
     typer.echo(robustness.format_summary(summary))
     typer.echo(f"table: {root}/runs.csv  summary: {root}/summary.json  worst runs: {root}/worst.png")
+    scored = [r for r in rows if "error" not in r]
+    if scored and lockstep:
+        w = max(scored, key=robustness.badness)
+        typer.echo(
+            f"the worst, again and recorded: subsume sim run --lockstep -s {w['system']} -w {w['world']} "
+            f"--seed {w['seed']} -d {w['duration']:g}"
+            + (f" --latency {w['latency']:g}" if w.get("latency") else "")
+            + " --record worst.mcap"
+        )
     for row in rows:
         if "error" in row:
             typer.echo(f"failed: {row['key']}: {row['error']}", err=True)
