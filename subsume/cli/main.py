@@ -69,7 +69,8 @@ def sim_run(
         typer.Option(
             "--lockstep",
             help="Run the same modules and wiring in one process, in lock step with the simulator "
-            "(deterministic: a bench run again; --speed and the bus options do not apply).",
+            "(deterministic: a bench run again; --speed, --router-port, --logs, --realtime, --robot and "
+            "the bus options do not apply).",
         ),
     ] = False,
     latency: Annotated[
