@@ -6,6 +6,8 @@ Report fields:
 - ``collisions_by_kind``: the same split by who hit what (``sim.simulator.COLLISION_KINDS``):
   ``static`` (a wall or furniture), ``robot_into_mover``, ``mover_fled`` (a mover caught the robot
   while it was getting away) and ``mover_hit`` (a mover hit a robot that was not getting away);
+- ``hits_standing``: of the ``mover_hit`` collisions, those on a robot standing (under 0.1 m/s over the
+  half second before: the issue's measure of a robot not trying to get away at all);
 - ``longest_stall_s``: the longest time the robot's centre stayed within 0.1 m of one spot;
 - ``longest_confined_s``: the same within 1 m: a robot that jitters or circles on one spot for minutes
   makes progress by the stall's measure and none by this one;
@@ -30,7 +32,7 @@ from typing import Any
 
 import numpy as np
 
-from .simulator import COLLISION_KINDS, STATIC
+from .simulator import COLLISION_KINDS, FLEE_WINDOW, MOVER_INTO_STILL, STATIC
 from .world import World
 
 
@@ -78,6 +80,18 @@ def longest_stall(ts: np.ndarray, xs: np.ndarray, ys: np.ndarray, radius: float 
     return max(best, float(ts[-1] - ts[i]))
 
 
+STANDING = 0.1  # [m/s] slower than this over FLEE_WINDOW, a robot stood
+
+
+def speed_before(ts: np.ndarray, xs: np.ndarray, ys: np.ndarray, t: float, window: float = FLEE_WINDOW) -> float:
+    """The robot's mean speed over the ``window`` before ``t`` (nan when the track does not reach back)."""
+    i = int(np.searchsorted(ts, t, side="right")) - 1
+    j = int(np.searchsorted(ts, t - window, side="right")) - 1
+    if j < 0 or i <= j:
+        return math.nan
+    return float(math.hypot(xs[i] - xs[j], ys[i] - ys[j]) / (ts[i] - ts[j]))
+
+
 def score(world: World, track: dict[str, Any]) -> dict[str, Any]:
     xs = np.asarray(track.get("x", []), dtype=float)
     ys = np.asarray(track.get("y", []), dtype=float)
@@ -99,10 +113,19 @@ def score(world: World, track: dict[str, Any]) -> dict[str, Any]:
         kind = event[3] if len(event) > 3 else STATIC
         kinds[kind] = kinds.get(kind, 0) + 1
     ts = np.asarray(track.get("t", []), dtype=float)
+    standing = sum(
+        1
+        for event in track.get("collision_events", [])
+        if len(event) > 3
+        and event[3] == MOVER_INTO_STILL
+        and len(ts) == len(xs)
+        and speed_before(ts, xs, ys, float(event[0])) < STANDING
+    )
     return {
         "world": world.name,
         "collisions": int(track.get("collisions", 0)),
         "collisions_by_kind": kinds,
+        "hits_standing": standing,
         "longest_stall_s": round(longest_stall(ts, xs, ys), 2) if len(ts) == len(xs) else math.nan,
         "longest_confined_s": round(longest_stall(ts, xs, ys, CONFINED_RADIUS), 2) if len(ts) == len(xs) else math.nan,
         "min_clearance_m": round(float(min(clear)), 4) if clear else math.nan,

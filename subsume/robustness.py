@@ -200,6 +200,7 @@ def run_job(job: Job) -> dict[str, Any]:
 ROW_FIELDS = (
     "collisions",
     "collisions_by_kind",
+    "hits_standing",
     "longest_stall_s",
     "longest_confined_s",
     "rooms_visited",
@@ -304,6 +305,10 @@ def summarise(rows: list[dict[str, Any]], stall_limit: float = 60.0) -> dict[str
             "failed_runs": len(failed),
             "static_collisions": sum(kinds_of(r).get("static", 0) for r in mine),
             "hit_while_not_fleeing": sum(kinds_of(r).get("mover_hit", 0) for r in mine),
+            # of those, on a robot standing (None: rows of a bench from before it was counted)
+            "hit_while_standing": (
+                sum(int(r["hits_standing"]) for r in mine) if all("hits_standing" in r for r in mine) else None
+            ),
             "hit_while_fleeing": sum(kinds_of(r).get("mover_fled", 0) for r in mine),
             "runs_robot_into_mover": sum(1 for r in mine if kinds_of(r).get("robot_into_mover", 0)),
             "longest_stall_s": max(stalls, default=0.0),
@@ -417,7 +422,9 @@ def format_summary(summary: dict[str, dict[str, Any]]) -> str:
         runs = s["runs"] or 1
         lines.append(
             f"{system:<10} {s['runs']} runs ({s['failed_runs']} failed): static collisions {s['static_collisions']}, "
-            f"hit while not fleeing {s['hit_while_not_fleeing']}, hit while fleeing {s['hit_while_fleeing']}, "
+            f"hit while not fleeing {s['hit_while_not_fleeing']}"
+            + (f" ({s['hit_while_standing']} standing)" if s.get("hit_while_standing") is not None else "")
+            + f", hit while fleeing {s['hit_while_fleeing']}, "
             f"into a mover in {s['runs_robot_into_mover']} runs ({100.0 * s['runs_robot_into_mover'] / runs:.1f} %); "
             f"longest stall {s['longest_stall_s']:.0f} s ({s['runs_stalled_over_limit']} runs over 60 s), "
             f"within 1 m of a spot {s['longest_confined_s']:.0f} s; "

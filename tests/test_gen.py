@@ -8,6 +8,7 @@ import math
 import tomllib
 from pathlib import Path
 
+import numpy as np
 import pytest
 from conftest import Procs
 
@@ -76,6 +77,9 @@ def test_a_mover_hitting_a_robot_that_stands_still_is_its_own_kind_of_collision(
     sim = Simulator(hall([[6.0, 3.0], [1.0, 3.0]]))
     run(sim, 12.0)
     assert sim.collisions >= 1 and sim.track.collisions[0][3] == MOVER_INTO_STILL
+    tr = sim.track
+    rep = score.score(sim.world, {"t": tr.t, "x": tr.x, "y": tr.y, "collision_events": tr.collisions})
+    assert rep["hits_standing"] == rep["collisions_by_kind"][MOVER_INTO_STILL] >= 1, "it stood: the issue's measure"
 
 
 def test_a_robot_backing_away_from_a_faster_mover_was_fleeing() -> None:
@@ -83,6 +87,9 @@ def test_a_robot_backing_away_from_a_faster_mover_was_fleeing() -> None:
     run(sim, 4.0)
     run(sim, 10.0, v=-0.15)  # getting away, too slowly
     assert sim.collisions >= 1 and sim.track.collisions[0][3] == MOVER_INTO_FLEEING
+    tr = sim.track
+    t, x, y = (np.asarray(v, dtype=float) for v in (tr.t, tr.x, tr.y))
+    assert score.speed_before(t, x, y, tr.collisions[0][0]) == pytest.approx(0.15, abs=0.03)  # not standing
 
 
 def test_driving_into_a_wall_is_static_and_a_stall_is_measured() -> None:
