@@ -110,7 +110,9 @@ def test_a_slow_and_a_late_link_leave_level_0_untouched(hosts: partition.Deploye
     # a window of control over the late link, observed in the recording from its start: 5 s more at
     # least, until ten off-board messages have crossed it
     t3, late, rows = d.wait_lateness(t2, count=10, least=5.0, timeout=60.0, mark="late end")
-    assert late and min(late) >= 0.07, f"messages over a 50 ms-each-way link came {late} s late"
+    # late = the robot's bus time when passed, less the off-board sender's stamp, whose clock comes
+    # over the same link: both ways, at least 2 x (0.05 - 0.02) s (a direct link's is milliseconds)
+    assert late and min(late) >= 0.055, f"messages over a 50 +- 20 ms-each-way link came {late} s late"
     for name, a, b in (("slow", t0, t1), ("late", t2, t3)):
         beats = sorted(r["t"] for r in rows if r["k"] == "beat" and r["proc"] == "feelforce" and a <= r["t"] <= b)
         gaps = [y - x for x, y in itertools.pairwise(beats)]
