@@ -32,7 +32,7 @@ from typing import Any
 
 import numpy as np
 
-from .simulator import COLLISION_KINDS, FLEE_WINDOW, MOVER_INTO_STILL, STATIC
+from .simulator import COLLISION_KINDS, MOVER_INTO_STILL, STANDING, STATIC
 from .world import World
 
 
@@ -80,18 +80,6 @@ def longest_stall(ts: np.ndarray, xs: np.ndarray, ys: np.ndarray, radius: float 
     return max(best, float(ts[-1] - ts[i]))
 
 
-STANDING = 0.1  # [m/s] slower than this over FLEE_WINDOW, a robot stood
-
-
-def speed_before(ts: np.ndarray, xs: np.ndarray, ys: np.ndarray, t: float, window: float = FLEE_WINDOW) -> float:
-    """The robot's mean speed over the ``window`` before ``t`` (nan when the track does not reach back)."""
-    i = int(np.searchsorted(ts, t, side="right")) - 1
-    j = int(np.searchsorted(ts, t - window, side="right")) - 1
-    if j < 0 or i <= j:
-        return math.nan
-    return float(math.hypot(xs[i] - xs[j], ys[i] - ys[j]) / (ts[i] - ts[j]))
-
-
 def score(world: World, track: dict[str, Any]) -> dict[str, Any]:
     xs = np.asarray(track.get("x", []), dtype=float)
     ys = np.asarray(track.get("y", []), dtype=float)
@@ -109,18 +97,12 @@ def score(world: World, track: dict[str, Any]) -> dict[str, Any]:
     path = float(np.hypot(np.diff(xs), np.diff(ys)).sum()) if len(xs) > 1 else 0.0
     clear = track.get("clearance", [])
     kinds = dict.fromkeys(COLLISION_KINDS, 0)
+    standing = 0
     for event in track.get("collision_events", []):
         kind = event[3] if len(event) > 3 else STATIC
         kinds[kind] = kinds.get(kind, 0) + 1
+        standing += kind == MOVER_INTO_STILL and len(event) > 4 and event[4] < STANDING  # speed at the hit
     ts = np.asarray(track.get("t", []), dtype=float)
-    standing = sum(
-        1
-        for event in track.get("collision_events", [])
-        if len(event) > 3
-        and event[3] == MOVER_INTO_STILL
-        and len(ts) == len(xs)
-        and speed_before(ts, xs, ys, float(event[0])) < STANDING
-    )
     return {
         "world": world.name,
         "collisions": int(track.get("collisions", 0)),

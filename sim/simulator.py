@@ -27,6 +27,7 @@ ROBOT_T, WALL_T, MOVER_T = 1, 2, 3
 STATIC, ROBOT_INTO_MOVER, MOVER_INTO_FLEEING, MOVER_INTO_STILL = "static", "robot_into_mover", "mover_fled", "mover_hit"
 COLLISION_KINDS = (STATIC, ROBOT_INTO_MOVER, MOVER_INTO_FLEEING, MOVER_INTO_STILL)
 FLEE_WINDOW, FLEE_SPEED = 0.5, 0.05  # [s], [m/s]
+STANDING = 0.1  # [m/s] slower than this over FLEE_WINDOW, the robot stood (the issue's measure)
 WALL_THICKNESS = 0.1  # [m]
 
 
@@ -53,7 +54,8 @@ class Track:
     y: list[float] = field(default_factory=list)
     theta: list[float] = field(default_factory=list)
     clearance: list[float] = field(default_factory=list)
-    collisions: list[tuple[float, float, float, str]] = field(default_factory=list)  # t, x, y, kind
+    # t, x, y, kind, and the robot's mean speed over the FLEE_WINDOW before
+    collisions: list[tuple[float, float, float, str, float]] = field(default_factory=list)
 
 
 class Simulator:
@@ -118,23 +120,28 @@ class Simulator:
             self.collisions += 1
             p = self.body.position
             other = next((s for s in arbiter.shapes if s is not self.shape), None)
+            rv = self._recent_velocity()
             kind = STATIC
             if other is not None and other.collision_type == MOVER_T and other.body is not None:
-                kind = self._blame(other.body)
-            self.track.collisions.append((self.t, p.x, p.y, kind))
+                kind = self._blame(other.body, rv)
+            self.track.collisions.append((self.t, p.x, p.y, kind, round(math.hypot(*rv), 4)))
         self.contacts += 1
 
-    def _blame(self, body: pymunk.Body) -> str:
-        """Who ran into whom: the robot's mean velocity over the last half second (ground truth)
-        against the mover's, along the line between them."""
+    def _recent_velocity(self) -> tuple[float, float]:
+        """The robot's mean velocity over the last FLEE_WINDOW (ground truth)."""
+        p, tr = self.body.position, self.track
+        k = next((i for i in range(len(tr.t) - 1, -1, -1) if self.t - tr.t[i] >= FLEE_WINDOW), 0)
+        dt = self.t - tr.t[k] if tr.t else 0.0
+        return ((p.x - tr.x[k]) / dt, (p.y - tr.y[k]) / dt) if dt > 0 else (0.0, 0.0)
+
+    def _blame(self, body: pymunk.Body, rv: tuple[float, float]) -> str:
+        """Who ran into whom: the robot's mean velocity ``rv`` over the last half second against the
+        mover's, along the line between them."""
         p = self.body.position
         ux, uy = p.x - body.position.x, p.y - body.position.y  # from the mover to the robot
         n = math.hypot(ux, uy) or 1.0
         ux, uy = ux / n, uy / n
-        tr = self.track
-        k = next((i for i in range(len(tr.t) - 1, -1, -1) if self.t - tr.t[i] >= FLEE_WINDOW), 0)
-        dt = self.t - tr.t[k] if tr.t else 0.0
-        rvx, rvy = ((p.x - tr.x[k]) / dt, (p.y - tr.y[k]) / dt) if dt > 0 else (0.0, 0.0)
+        rvx, rvy = rv
         away = rvx * ux + rvy * uy  # the robot's speed away from the mover
         closing = body.velocity.x * ux + body.velocity.y * uy  # the mover's speed towards the robot
         if -away > closing:

@@ -8,7 +8,6 @@ import math
 import tomllib
 from pathlib import Path
 
-import numpy as np
 import pytest
 from conftest import Procs
 
@@ -87,9 +86,7 @@ def test_a_robot_backing_away_from_a_faster_mover_was_fleeing() -> None:
     run(sim, 4.0)
     run(sim, 10.0, v=-0.15)  # getting away, too slowly
     assert sim.collisions >= 1 and sim.track.collisions[0][3] == MOVER_INTO_FLEEING
-    tr = sim.track
-    t, x, y = (np.asarray(v, dtype=float) for v in (tr.t, tr.x, tr.y))
-    assert score.speed_before(t, x, y, tr.collisions[0][0]) == pytest.approx(0.15, abs=0.03)  # not standing
+    assert sim.track.collisions[0][4] == pytest.approx(0.15, abs=0.03)  # its speed at the hit: not standing
 
 
 def test_driving_into_a_wall_is_static_and_a_stall_is_measured() -> None:
