@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from collections.abc import Sequence
+from pathlib import Path
 from typing import Any
 
 from .world import World
@@ -53,3 +54,66 @@ def save(path: str, panels: Sequence[tuple[World, dict[str, Any], str]], suptitl
     fig.tight_layout()
     fig.savefig(path, dpi=110, bbox_inches="tight")
     plt.close(fig)
+
+
+def hits_path(plot: str) -> str:
+    """Where ``save_hits`` draws beside a run's plot: run.png -> run-hits.png."""
+    p = Path(plot)
+    return str(p.with_name(f"{p.stem}-hits{p.suffix or '.png'}"))
+
+
+def save_hits(path: str, world: World, track: dict[str, Any]) -> int:
+    """For each hit on a robot not getting away (at most four), a close-up of the ways out there were,
+    as the report counts them (``escape.search`` begun ``score.ESCAPE_LEAD`` s before): the plans that
+    kept clear in green, some that did not in grey, the movers over those seconds in orange and the
+    robot's own path in blue. Returns how many hits were drawn (0: nothing written)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    import numpy as np
+
+    from . import escape
+    from .score import ESCAPE_AFTER as after
+    from .score import ESCAPE_LEAD as lead
+    from .simulator import MOVER_INTO_STILL
+
+    hits = [e[0] for e in track.get("collision_events", []) if len(e) > 3 and e[3] == MOVER_INTO_STILL][:4]
+    found = [
+        (t, s, escape.search(world, s, t + after, paths=True)) for t in hits if (s := escape.state_at(track, t - lead))
+    ]
+    if not found:
+        return 0
+    fig, axes = plt.subplots(1, len(found), figsize=(4.6 * len(found), 4.8), squeeze=False)
+    ts = np.asarray(track["t"])
+    for ax, (t, state, esc) in zip(axes[0], found, strict=True):
+        draw(ax, world, {})
+        if esc.paths is None or esc.clear is None:
+            continue
+        xs, ys = esc.paths
+        shut = np.flatnonzero(~esc.clear)[:: max(1, int((~esc.clear).sum()) // 150)]
+        ax.plot(xs[:, shut], ys[:, shut], color="0.75", lw=0.4)
+        ways = np.flatnonzero(esc.clear)[:: max(1, esc.ways_out // 300)]
+        ax.plot(xs[:, ways], ys[:, ways], color="tab:green", lw=0.6)
+        for m in world.movers:
+            seen = [m.position(u) for u in np.arange(state[0], t + after, 0.05)]
+            ax.plot([p[0] for p in seen], [p[1] for p in seen], color="tab:orange", lw=2)
+            cx, cy = m.position(t)
+            hx, hy = m.size[0] / 2, m.size[1] / 2
+            ax.fill(
+                [cx - hx, cx + hx, cx + hx, cx - hx],
+                [cy - hy, cy - hy, cy + hy, cy + hy],
+                color="tab:orange",
+                alpha=0.6,
+            )
+        k0, k1 = np.searchsorted(ts, t - 2 * lead), np.searchsorted(ts, t)
+        ax.plot(track["x"][k0 : k1 + 1], track["y"][k0 : k1 + 1], color="tab:blue", lw=2)
+        ax.plot(track["x"][k1], track["y"][k1], marker="x", color="red", ms=10, mew=2)
+        ax.set_xlim(state[1] - 1.6, state[1] + 1.6)
+        ax.set_ylim(state[2] - 1.6, state[2] + 1.6)
+        ax.set_title(f"{t:.1f} s: {esc.ways_out} of {esc.plans} ways out {lead:g} s before", fontsize=10)
+    fig.suptitle(f"{world.name}: hits on a robot not getting away (green: the plans that kept clear)", fontsize=10)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110, bbox_inches="tight")
+    plt.close(fig)
+    return len(found)

@@ -8,6 +8,9 @@ Report fields:
   while it was getting away) and ``mover_hit`` (a mover hit a robot that was not getting away);
 - ``hits_standing``: of the ``mover_hit`` collisions, those on a robot standing (under 0.1 m/s over the
   half second before: the issue's measure of a robot not trying to get away at all);
+- ``hit_ways_out``: for each ``mover_hit``, how many of ``sim.escape``'s 2 500 plans of the base, begun
+  ``ESCAPE_LEAD`` s before the hit, would have kept the robot off everything until ``ESCAPE_AFTER`` s
+  after it (0: no way out was left; None: the track has no headings to start from);
 - ``longest_stall_s``: the longest time the robot's centre stayed within 0.1 m of one spot;
 - ``longest_confined_s``: the same within 1 m: a robot that jitters or circles on one spot for minutes
   makes progress by the stall's measure and none by this one;
@@ -32,8 +35,11 @@ from typing import Any
 
 import numpy as np
 
-from .simulator import COLLISION_KINDS, MOVER_INTO_STILL, STANDING, STATIC
+from . import escape
+from .simulator import COLLISION_KINDS, MOVER_INTO_STILL, STANDING, STATIC, RobotSpec
 from .world import World
+
+ESCAPE_LEAD, ESCAPE_AFTER = 1.0, 1.0  # [s] a way out is searched from this long before a hit, to this long after
 
 
 def _crosses(p: tuple[float, float], q: tuple[float, float], a: tuple[float, float], b: tuple[float, float]) -> bool:
@@ -80,6 +86,16 @@ def longest_stall(ts: np.ndarray, xs: np.ndarray, ys: np.ndarray, radius: float 
     return max(best, float(ts[-1] - ts[i]))
 
 
+def ways_out(world: World, track: dict[str, Any], hit: float, spec: RobotSpec | None = None) -> int | None:
+    """How many plans of the base would have got the robot away from the hit at sim time ``hit``,
+    begun ``ESCAPE_LEAD`` before it (``sim.escape``); None without a full track to start from."""
+    state = escape.state_at(track, hit - ESCAPE_LEAD)
+    if state is None:
+        return None
+    found = escape.search(world, state, hit + ESCAPE_AFTER, spec)
+    return found.ways_out
+
+
 def score(world: World, track: dict[str, Any]) -> dict[str, Any]:
     xs = np.asarray(track.get("x", []), dtype=float)
     ys = np.asarray(track.get("y", []), dtype=float)
@@ -103,11 +119,13 @@ def score(world: World, track: dict[str, Any]) -> dict[str, Any]:
         kinds[kind] = kinds.get(kind, 0) + 1
         standing += kind == MOVER_INTO_STILL and len(event) > 4 and event[4] < STANDING  # speed at the hit
     ts = np.asarray(track.get("t", []), dtype=float)
+    hits = [e[0] for e in track.get("collision_events", []) if len(e) > 3 and e[3] == MOVER_INTO_STILL]
     return {
         "world": world.name,
         "collisions": int(track.get("collisions", 0)),
         "collisions_by_kind": kinds,
         "hits_standing": standing,
+        "hit_ways_out": [ways_out(world, track, t) for t in hits],
         "longest_stall_s": round(longest_stall(ts, xs, ys), 2) if len(ts) == len(xs) else math.nan,
         "longest_confined_s": round(longest_stall(ts, xs, ys, CONFINED_RADIUS), 2) if len(ts) == len(xs) else math.nan,
         "min_clearance_m": round(float(min(clear)), 4) if clear else math.nan,

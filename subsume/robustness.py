@@ -96,6 +96,7 @@ def run_lockstep(job: Job, record: str | None = None, noise: bool = True) -> tup
         "t": tr.t,
         "x": tr.x,
         "y": tr.y,
+        "theta": tr.theta,
         "clearance": tr.clearance,
         "collisions": sim.collisions,
         "collision_events": tr.collisions,
@@ -201,6 +202,7 @@ ROW_FIELDS = (
     "collisions",
     "collisions_by_kind",
     "hits_standing",
+    "hit_ways_out",
     "longest_stall_s",
     "longest_confined_s",
     "rooms_visited",
@@ -309,6 +311,8 @@ def summarise(rows: list[dict[str, Any]], stall_limit: float = 60.0) -> dict[str
             "hit_while_standing": (
                 sum(int(r["hits_standing"]) for r in mine) if all("hits_standing" in r for r in mine) else None
             ),
+            # and of those, how many a plan of the base begun a second before would have got away from
+            "hit_with_a_way_out": _with_a_way_out(mine),
             "hit_while_fleeing": sum(kinds_of(r).get("mover_fled", 0) for r in mine),
             "runs_robot_into_mover": sum(1 for r in mine if kinds_of(r).get("robot_into_mover", 0)),
             "longest_stall_s": max(stalls, default=0.0),
@@ -348,6 +352,8 @@ def write(rows: list[dict[str, Any]], out: Path, worst: int = 8) -> dict[str, di
         if "rooms_visited" in row:
             row["rooms_reached"] = len(row["rooms_visited"])
             row["rooms_visited"] = " ".join(row["rooms_visited"])
+        if "hit_ways_out" in row:  # one count per hit while not fleeing
+            row["hit_ways_out"] = " ".join("-" if n is None else str(n) for n in row["hit_ways_out"])
         flat.append(row)
     (out / "runs.json").write_text(json.dumps(flat, indent=1))
     if flat:
@@ -414,6 +420,25 @@ def markdown_summary(summary: dict[str, dict[str, Any]]) -> str:
     return "\n".join(lines)
 
 
+def _with_a_way_out(rows: list[dict[str, Any]]) -> int | None:
+    """The hits while not fleeing with a way out a second before (None: a row lacks the search)."""
+    found = [n for r in rows for n in r.get("hit_ways_out", [None] * kinds_of(r).get("mover_hit", 0))]
+    return None if any(n is None for n in found) else sum(1 for n in found if n > 0)
+
+
+def _of_the_hits(s: dict[str, Any]) -> str:
+    """What is known of the hits while not fleeing, for the summary line: " (2 standing, 1 with a way out 1 s
+    before)"."""
+    from .sim.score import ESCAPE_LEAD
+
+    parts = []
+    if s.get("hit_while_standing") is not None:
+        parts.append(f"{s['hit_while_standing']} standing")
+    if s.get("hit_with_a_way_out") is not None:
+        parts.append(f"{s['hit_with_a_way_out']} with a way out {ESCAPE_LEAD:g} s before")
+    return f" ({', '.join(parts)})" if parts else ""
+
+
 def format_summary(summary: dict[str, dict[str, Any]]) -> str:
     lines = []
     for system, s in summary.items():
@@ -423,7 +448,7 @@ def format_summary(summary: dict[str, dict[str, Any]]) -> str:
         lines.append(
             f"{system:<10} {s['runs']} runs ({s['failed_runs']} failed): static collisions {s['static_collisions']}, "
             f"hit while not fleeing {s['hit_while_not_fleeing']}"
-            + (f" ({s['hit_while_standing']} standing)" if s.get("hit_while_standing") is not None else "")
+            + _of_the_hits(s)
             + f", hit while fleeing {s['hit_while_fleeing']}, "
             f"into a mover in {s['runs_robot_into_mover']} runs ({100.0 * s['runs_robot_into_mover'] / runs:.1f} %); "
             f"longest stall {s['longest_stall_s']:.0f} s ({s['runs_stalled_over_limit']} runs over 60 s), "

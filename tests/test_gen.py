@@ -11,7 +11,8 @@ from pathlib import Path
 import pytest
 from conftest import Procs
 
-from subsume.sim import gen, score, world
+from subsume import robustness
+from subsume.sim import escape, gen, score, world
 from subsume.sim.simulator import MOVER_INTO_FLEEING, MOVER_INTO_STILL, STATIC, Simulator
 
 
@@ -79,6 +80,96 @@ def test_a_mover_hitting_a_robot_that_stands_still_is_its_own_kind_of_collision(
     tr = sim.track
     rep = score.score(sim.world, {"t": tr.t, "x": tr.x, "y": tr.y, "collision_events": tr.collisions})
     assert rep["hits_standing"] == rep["collisions_by_kind"][MOVER_INTO_STILL] >= 1, "it stood: the issue's measure"
+
+
+def test_a_hit_a_standing_robot_could_have_driven_out_of_has_ways_out() -> None:
+    """A mover at 0.3 m/s down an empty hall at a robot standing: a second before, backing away at the
+    base's 0.4 m/s, or turning off its lane, would have kept clear; the search finds such plans."""
+    sim = Simulator(hall([[6.0, 3.0], [1.0, 3.0]]))
+    run(sim, 12.0)
+    tr = sim.track
+    hit = tr.collisions[0][0]
+    track = {"t": tr.t, "x": tr.x, "y": tr.y, "theta": tr.theta, "collision_events": tr.collisions}
+    rep = score.score(sim.world, track)
+    assert rep["hit_ways_out"] and rep["hit_ways_out"][0] > 0
+    found = escape.search(sim.world, escape.state_at(track, hit - 1.0), hit + 1.0)  # type: ignore[arg-type]
+    assert found.clearance > 0 and found.best[0] != 0.0  # it drives
+    # without headings in the track (older runs) nothing is claimed
+    assert score.score(sim.world, {**track, "theta": []})["hit_ways_out"] == [None]
+
+
+def test_a_hit_in_a_pocket_just_wider_than_the_robot_has_no_way_out() -> None:
+    """Walled in on three sides 5 cm off, a mover filling the open side: nothing the base could do a
+    second before keeps it clear; the search says 0, so the hit is the world's, not the behaviour's."""
+    w = world.parse(
+        {
+            "start": {"x": 3.0, "y": 3.0, "theta": 0.0},
+            "wall": [
+                {"points": [[0, 0], [8, 0], [8, 6], [0, 6], [0, 0]]},
+                {"points": [[3.6, 2.7], [2.7, 2.7], [2.7, 3.3], [3.6, 3.3]]},
+            ],
+            "mover": [{"size": [0.4, 0.4], "path": [[6.0, 3.0], [2.0, 3.0]], "speed": 0.3}],
+        }
+    )
+    sim = Simulator(w)
+    run(sim, 12.0)
+    tr = sim.track
+    assert tr.collisions and tr.collisions[0][3] == MOVER_INTO_STILL
+    hit = tr.collisions[0][0]
+    track = {"t": tr.t, "x": tr.x, "y": tr.y, "theta": tr.theta}
+    found = escape.search(w, escape.state_at(track, hit - 1.0), hit + 1.0)  # type: ignore[arg-type]
+    assert found.ways_out == 0 and found.plans == 2500 and found.clearance <= 0
+
+
+def test_the_bench_counts_the_hits_that_had_a_way_out_and_claims_nothing_for_older_rows() -> None:
+    def row(hits: int, **extra: object) -> dict[str, object]:
+        kinds = {"static": 0, "robot_into_mover": 0, "mover_fled": 0, "mover_hit": hits}
+        return {"system": "explore", "collisions_by_kind": kinds, "longest_stall_s": 1.0, "rooms_visited": ["a"]} | {
+            "coverage": 0.5,
+            **extra,
+        }
+
+    s = robustness.summarise([row(2, hit_ways_out=[3, 0], hits_standing=1), row(0, hit_ways_out=[], hits_standing=0)])[
+        "explore"
+    ]
+    assert s["hit_while_not_fleeing"] == 2 and s["hit_with_a_way_out"] == 1
+    assert "(1 standing, 1 with a way out 1 s before)" in robustness.format_summary({"explore": s})
+    older = robustness.summarise([row(2, hit_ways_out=[3, 0]), row(1)])["explore"]  # a row from before the search
+    assert older["hit_with_a_way_out"] is None
+    assert "with a way out" not in robustness.format_summary({"explore": older})
+
+
+DASH = """
+start = { x = 3.0, y = 3.0, theta = 0.0 }
+[[wall]]
+points = [[0, 0], [8, 0], [8, 6], [0, 6], [0, 0]]
+[[mover]]
+size = [0.4, 0.4]
+path = [[3.0, 0.5], [3.0, 5.5]]
+speed = 3.5
+start = 2.0
+"""
+
+
+def test_sim_run_draws_the_ways_out_of_each_hit_beside_its_plot(procs: Procs, tmp_path: Path) -> None:
+    """Level 0 standing where something dashes across at ten times its speed: hit before it could
+    get away. The report counts the ways out of that hit a second before, and ``sim run`` draws the
+    search beside the run's plot."""
+    (tmp_path / "dash.toml").write_text(DASH)
+    plot, rep = tmp_path / "run.png", tmp_path / "r.json"
+    args = ("-s", "level0", "-w", str(tmp_path / "dash.toml"), "-d", "6", "--plot", str(plot), "--report", str(rep))
+    done = procs.run("sim", "run", "--lockstep", *args)
+    assert done.returncode == 0, done.stderr
+    got = json.loads(rep.read_text())
+    assert got["collisions_by_kind"]["mover_hit"] == got["hits_standing"] == 1
+    assert len(got["hit_ways_out"]) == 1 and got["hit_ways_out"][0] > 0  # standing still was the mistake
+    hits = tmp_path / "run-hits.png"
+    assert hits.stat().st_size > 10_000 and f"hits:      {hits}" in done.stdout
+    # a run with no such hit draws none
+    quiet = tmp_path / "quiet.png"
+    done = procs.run("sim", "run", "--lockstep", "-s", "level0", "-w", "suite", "-d", "2", "--plot", str(quiet))
+    assert done.returncode == 0 and quiet.exists(), done.stderr
+    assert "hits:" not in done.stdout and not (tmp_path / "quiet-hits.png").exists()
 
 
 def test_a_robot_backing_away_from_a_faster_mover_was_fleeing() -> None:

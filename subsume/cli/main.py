@@ -132,7 +132,7 @@ def sim_run(
     )
     for k in keys:
         typer.echo(f"  {k:<18} {rep[k]}")
-    for what, path in (("report", report), ("plot", plot), ("recording", record)):
+    for what, path in (("report", report), ("plot", plot), ("hits", rep.get("hits_plot")), ("recording", record)):
         if path:
             typer.echo(f"{what + ':':<10} {path}")
 
@@ -170,6 +170,8 @@ def _run_lockstep(
         Path(track).write_text(json.dumps(tr))
     if plot:
         simplot.save(plot, [(w, tr, f"{system} in {w.name}, seed {seed}, {rep['sim_time_s']:.0f} s (lock-step)")])
+        if simplot.save_hits(hits := simplot.hits_path(plot), w, tr):
+            rep["hits_plot"] = hits
     return rep
 
 
