@@ -62,8 +62,9 @@ def hits_path(plot: str) -> str:
     return str(p.with_name(f"{p.stem}-hits{p.suffix or '.png'}"))
 
 
-def save_hits(path: str, world: World, track: dict[str, Any]) -> int:
-    """For each hit on a robot not getting away (at most four), a close-up of the ways out there were,
+def save_hits(path: str, runs: Sequence[tuple[World, dict[str, Any]]]) -> int:
+    """For each hit on a robot not getting away in ``runs`` (world, full track; at most four hits), a
+    close-up of the ways out there were,
     as the report counts them (``escape.search`` begun ``score.ESCAPE_LEAD`` s before): the plans that
     kept clear in green, some that did not in grey, the movers over those seconds in orange and the
     robot's own path in blue. Returns how many hits were drawn (0: nothing written)."""
@@ -78,15 +79,22 @@ def save_hits(path: str, world: World, track: dict[str, Any]) -> int:
     from .score import ESCAPE_LEAD as lead
     from .simulator import MOVER_INTO_STILL
 
-    hits = [e[0] for e in track.get("collision_events", []) if len(e) > 3 and e[3] == MOVER_INTO_STILL][:4]
+    hits = [
+        (world, track, e[0])
+        for world, track in runs
+        for e in track.get("collision_events", [])
+        if len(e) > 3 and e[3] == MOVER_INTO_STILL
+    ][:4]
     found = [
-        (t, s, escape.search(world, s, t + after, paths=True)) for t in hits if (s := escape.state_at(track, t - lead))
+        (world, track, t, s, escape.search(world, s, t + after, paths=True))
+        for world, track, t in hits
+        if (s := escape.state_at(track, t - lead))
     ]
     if not found:
         return 0
     fig, axes = plt.subplots(1, len(found), figsize=(4.6 * len(found), 4.8), squeeze=False)
-    ts = np.asarray(track["t"])
-    for ax, (t, state, esc) in zip(axes[0], found, strict=True):
+    for ax, (world, track, t, state, esc) in zip(axes[0], found, strict=True):
+        ts = np.asarray(track["t"])
         draw(ax, world, {})
         if esc.paths is None or esc.clear is None:
             continue
@@ -111,8 +119,8 @@ def save_hits(path: str, world: World, track: dict[str, Any]) -> int:
         ax.plot(track["x"][k1], track["y"][k1], marker="x", color="red", ms=10, mew=2)
         ax.set_xlim(state[1] - 1.6, state[1] + 1.6)
         ax.set_ylim(state[2] - 1.6, state[2] + 1.6)
-        ax.set_title(f"{t:.1f} s: {esc.ways_out} of {esc.plans} ways out {lead:g} s before", fontsize=10)
-    fig.suptitle(f"{world.name}: hits on a robot not getting away (green: the plans that kept clear)", fontsize=10)
+        ax.set_title(f"{world.name}, {t:.1f} s\n{esc.ways_out} of {esc.plans} ways out {lead:g} s before", fontsize=10)
+    fig.suptitle("hits on a robot not getting away (green: the plans of the base that kept clear)", fontsize=10)
     fig.tight_layout()
     fig.savefig(path, dpi=110, bbox_inches="tight")
     plt.close(fig)

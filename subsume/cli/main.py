@@ -61,7 +61,14 @@ def sim_run(
     seed: Annotated[int, typer.Option("--seed")] = 0,
     speed: Annotated[float, typer.Option("--speed", help="Sim seconds per wall second.")] = 1.0,
     report: Annotated[str | None, typer.Option("--report", help="Write the JSON report here.")] = "report.json",
-    plot: Annotated[str | None, typer.Option("--plot", help="Write the Figure-9-style plot here (PNG).")] = "run.png",
+    plot: Annotated[
+        str | None,
+        typer.Option(
+            "--plot",
+            help="Write the Figure-9-style plot here (PNG); a hit on a robot not getting away also draws "
+            "its ways out beside it (run-hits.png).",
+        ),
+    ] = "run.png",
     noise: Annotated[bool, typer.Option("--noise/--no-noise", help="Seeded sonar and odometry noise.")] = True,
     track: Annotated[str | None, typer.Option("--track", help="Keep the ground-truth track (JSON) here.")] = None,
     lockstep: Annotated[
@@ -170,7 +177,7 @@ def _run_lockstep(
         Path(track).write_text(json.dumps(tr))
     if plot:
         simplot.save(plot, [(w, tr, f"{system} in {w.name}, seed {seed}, {rep['sim_time_s']:.0f} s (lock-step)")])
-        if simplot.save_hits(hits := simplot.hits_path(plot), w, tr):
+        if simplot.save_hits(hits := simplot.hits_path(plot), [(w, tr)]):
             rep["hits_plot"] = hits
     return rep
 

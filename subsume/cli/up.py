@@ -427,7 +427,7 @@ def run_sim(
     if plot:
         title = f"{stack.system.name} in {w.name}, seed {opts.seed}, {rep['sim_time_s']:.0f} s"
         simplot.save(plot, [(w, track, title)])
-        if simplot.save_hits(hits := simplot.hits_path(plot), w, track):
+        if simplot.save_hits(hits := simplot.hits_path(plot), [(w, track)]):
             rep["hits_plot"] = hits
     return rep
 
