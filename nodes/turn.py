@@ -44,7 +44,6 @@ class Turn(Module):
         hysteresis: float = 0.35  # keep the current end in front until a heading is this far past abeam [rad]
         aligned: float = 0.25  # refused this close to the heading [rad], TURN is done
         reoffer: float = 0.1  # and offer it the leg again this often as the end turns [s]
-        backoff: float = 0.3  # refused, first back out this far on the other end, turning [m]; 0: never
 
     def reset(self) -> None:
         super().reset()
@@ -55,8 +54,6 @@ class Turn(Module):
         self.turn_since = -math.inf
         self.s_hand, self.s_hand_t = 0.0, -math.inf  # the odometer at the hand-over, and when
         self.refused = False  # FORWARD refused the leg: turn on, offering it again
-        self.backing = False  # backing out on the other end, turning towards the heading
-        self.backed = False  # and did so since this leg was last driven
         self.unheard = False  # a heading came before the first odometry: act on it when that comes
 
     def aim(self, theta: float, angle: float) -> None:
@@ -96,11 +93,9 @@ class Turn(Module):
             self.distance = head.distance
             err = abs(wrap_angle(self.target - odo.theta))
             if self.state == "holding" and err < self.p.hold and self.direction == before:
-                if not self.backing:  # backing out, the target moves; the leg comes after
-                    out["forward"] = Distance(self.direction * self.distance)
-                    self.s_hand, self.s_hand_t = odo.s, now
+                out["forward"] = Distance(self.direction * self.distance)
+                self.s_hand, self.s_hand_t = odo.s, now
             else:
-                self.backing = False
                 if self.state == "holding":
                     out["forward"] = Distance(0.0)
                 if self.state != "turning":
@@ -116,23 +111,12 @@ class Turn(Module):
             and "forward" not in out
         ):
             short = odo.s - self.s_hand < abs(self.distance) / 2  # refused, or halted on the way
-            if self.backing:  # backed out (or could not): the leg again
-                self.backing, self.backed = False, True
-                out["forward"] = Distance(self.direction * self.distance)
-                self.s_hand, self.s_hand_t = odo.s, now
-            elif short and abs(wrap_angle(self.target - odo.theta)) > self.p.aligned:
-                if self.p.reverse and self.p.backoff > 0 and not self.backed:
-                    # a driver's move: back out on the other end, turning the first towards the heading
-                    self.backing = True
-                    out["forward"] = Distance(-self.direction * self.p.backoff)
-                    self.s_hand, self.s_hand_t = odo.s, now
-                else:
-                    self.refused = True  # keep turning towards the heading, offering the leg again
+            if short and abs(wrap_angle(self.target - odo.theta)) > self.p.aligned:
+                self.refused = True  # keep turning towards the heading, offering the leg again
             else:
-                self.state, self.refused, self.backed = NIL, False, False
+                self.state, self.refused = NIL, False
         if fwd is not None and fwd.busy and ports.new("forward_busy"):
             self.refused = False
-            self.backed = self.backed and self.backing  # the leg itself is driven: a new refusal may back out
         err = wrap_angle(self.target - odo.theta)
         if self.state == "holding" and self.refused and "forward" not in out and now - self.s_hand_t >= self.p.reoffer:
             out["forward"] = Distance(self.direction * self.distance)
