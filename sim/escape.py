@@ -18,7 +18,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .simulator import WALL_THICKNESS, RobotSpec
+from .simulator import RobotSpec, outline
 from .world import World
 
 SPEEDS = (-1.0, -0.5, 0.0, 0.5, 1.0)  # of the base's top speed
@@ -30,15 +30,15 @@ DT = 0.02  # [s]
 @dataclass(frozen=True)
 class Escape:
     """How many of ``plans`` kept clear, and the best plan: (v1, w1, first leg's length, v2, w2) with
-    its smallest clearance [m] (negative: even the best one touched); ``paths`` (asked for: where each
-    plan takes the robot, shape (2, steps, plans)) and ``clear`` (which plans are ways out), to draw."""
+    its smallest clearance [m] (negative: even the best one touched); ``clear``, which plans are ways
+    out, and ``paths`` (if asked for: where each plan takes the robot, shape (2, steps, plans)), to draw."""
 
     ways_out: int
     plans: int
     best: tuple[float, float, float, float, float]
     clearance: float
+    clear: np.ndarray = field(repr=False)
     paths: np.ndarray | None = field(default=None, repr=False)
-    clear: np.ndarray | None = field(default=None, repr=False)
 
 
 def _plans(v_max: float, w_max: float) -> np.ndarray:
@@ -49,9 +49,7 @@ def _plans(v_max: float, w_max: float) -> np.ndarray:
 def _mover_segments(world: World, t: float) -> np.ndarray:
     out = []
     for m in world.movers:
-        cx, cy = m.position(t)
-        hx, hy = m.size[0] / 2, m.size[1] / 2
-        c = [(cx - hx, cy - hy), (cx + hx, cy - hy), (cx + hx, cy + hy), (cx - hx, cy + hy)]
+        c = m.corners(t)
         out += [[*p, *q] for p, q in zip(c, c[1:] + c[:1], strict=True)]
     return np.array(out, dtype=float).reshape(-1, 4)
 
@@ -79,7 +77,7 @@ def search(
     ``until``, against the world's walls and crates (as the simulator outlines them) and its movers."""
     spec = spec or RobotSpec()
     radius, v_max, w_max, accel, alpha = spec.radius, spec.v_max, spec.w_max, spec.accel, spec.alpha
-    static = np.array([[*a, *b] for a, b in world.static_segments(WALL_THICKNESS)], dtype=float).reshape(-1, 4)
+    static = outline(world)
     t0, x0, y0, th0, v0, w0 = state
     plans = _plans(v_max, w_max)
     n = len(plans)
@@ -109,8 +107,8 @@ def search(
         n,
         (float(p[0]), float(p[1]), float(p[2]), float(p[3]), float(p[4])),
         float(least[best]),
-        np.array(trail).transpose(1, 0, 2) if paths and trail else None,
         least > 0,
+        np.array(trail).transpose(1, 0, 2) if paths and trail else None,
     )
 
 

@@ -64,39 +64,29 @@ def hits_path(plot: str) -> str:
 
 def save_hits(path: str, runs: Sequence[tuple[World, dict[str, Any]]]) -> int:
     """For each hit on a robot not getting away in ``runs`` (world, full track; at most four hits), a
-    close-up of the ways out there were,
-    as the report counts them (``escape.search`` begun ``score.ESCAPE_LEAD`` s before): the plans that
-    kept clear in green, some that did not in grey, the movers over those seconds in orange and the
-    robot's own path in blue. Returns how many hits were drawn (0: nothing written)."""
+    close-up of the ways out there were, as the report counts them (``score.ways_out``): the plans
+    that kept clear in green, some that did not in grey, the movers over those seconds in orange and
+    the robot's own path in blue. Returns how many hits were drawn (0: nothing written)."""
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
     import numpy as np
 
-    from . import escape
     from .score import ESCAPE_AFTER as after
     from .score import ESCAPE_LEAD as lead
-    from .simulator import MOVER_INTO_STILL
+    from .score import hits_not_fleeing, ways_out
 
-    hits = [
-        (world, track, e[0])
-        for world, track in runs
-        for e in track.get("collision_events", [])
-        if len(e) > 3 and e[3] == MOVER_INTO_STILL
-    ][:4]
-    found = [
-        (world, track, t, s, escape.search(world, s, t + after, paths=True))
-        for world, track, t in hits
-        if (s := escape.state_at(track, t - lead))
-    ]
+    hits = [(world, track, t) for world, track in runs for t in hits_not_fleeing(track)][:4]
+    found = [(world, track, t, esc) for world, track, t in hits if (esc := ways_out(world, track, t, paths=True))]
     if not found:
         return 0
     fig, axes = plt.subplots(1, len(found), figsize=(4.6 * len(found), 4.8), squeeze=False)
-    for ax, (world, track, t, state, esc) in zip(axes[0], found, strict=True):
+    for ax, (world, track, t, esc) in zip(axes[0], found, strict=True):
         ts = np.asarray(track["t"])
+        k0, k1 = np.searchsorted(ts, t - 2 * lead), np.searchsorted(ts, t)
         draw(ax, world, {})
-        if esc.paths is None or esc.clear is None:
+        if esc.paths is None:
             continue
         xs, ys = esc.paths
         shut = np.flatnonzero(~esc.clear)[:: max(1, int((~esc.clear).sum()) // 150)]
@@ -104,21 +94,14 @@ def save_hits(path: str, runs: Sequence[tuple[World, dict[str, Any]]]) -> int:
         ways = np.flatnonzero(esc.clear)[:: max(1, esc.ways_out // 300)]
         ax.plot(xs[:, ways], ys[:, ways], color="tab:green", lw=0.6)
         for m in world.movers:
-            seen = [m.position(u) for u in np.arange(state[0], t + after, 0.05)]
+            seen = [m.position(u) for u in np.arange(t - lead, t + after, 0.05)]
             ax.plot([p[0] for p in seen], [p[1] for p in seen], color="tab:orange", lw=2)
-            cx, cy = m.position(t)
-            hx, hy = m.size[0] / 2, m.size[1] / 2
-            ax.fill(
-                [cx - hx, cx + hx, cx + hx, cx - hx],
-                [cy - hy, cy - hy, cy + hy, cy + hy],
-                color="tab:orange",
-                alpha=0.6,
-            )
-        k0, k1 = np.searchsorted(ts, t - 2 * lead), np.searchsorted(ts, t)
+            c = m.corners(t)
+            ax.fill([p[0] for p in c], [p[1] for p in c], color="tab:orange", alpha=0.6)
         ax.plot(track["x"][k0 : k1 + 1], track["y"][k0 : k1 + 1], color="tab:blue", lw=2)
         ax.plot(track["x"][k1], track["y"][k1], marker="x", color="red", ms=10, mew=2)
-        ax.set_xlim(state[1] - 1.6, state[1] + 1.6)
-        ax.set_ylim(state[2] - 1.6, state[2] + 1.6)
+        ax.set_xlim(xs[0, 0] - 1.6, xs[0, 0] + 1.6)
+        ax.set_ylim(ys[0, 0] - 1.6, ys[0, 0] + 1.6)
         ax.set_title(f"{world.name}, {t:.1f} s\n{esc.ways_out} of {esc.plans} ways out {lead:g} s before", fontsize=10)
     fig.suptitle("hits on a robot not getting away (green: the plans of the base that kept clear)", fontsize=10)
     fig.tight_layout()

@@ -86,14 +86,19 @@ def longest_stall(ts: np.ndarray, xs: np.ndarray, ys: np.ndarray, radius: float 
     return max(best, float(ts[-1] - ts[i]))
 
 
-def ways_out(world: World, track: dict[str, Any], hit: float, spec: RobotSpec | None = None) -> int | None:
-    """How many plans of the base would have got the robot away from the hit at sim time ``hit``,
-    begun ``ESCAPE_LEAD`` before it (``sim.escape``); None without a full track to start from."""
+def hits_not_fleeing(track: dict[str, Any]) -> list[float]:
+    """When a mover hit the robot while it was not getting away (``mover_hit``), in sim time."""
+    return [e[0] for e in track.get("collision_events", []) if len(e) > 3 and e[3] == MOVER_INTO_STILL]
+
+
+def ways_out(
+    world: World, track: dict[str, Any], hit: float, spec: RobotSpec | None = None, *, paths: bool = False
+) -> escape.Escape | None:
+    """The plans of the base that would have got the robot away from the hit at sim time ``hit``,
+    begun ``ESCAPE_LEAD`` before it and kept clear until ``ESCAPE_AFTER`` after (``sim.escape``);
+    None without a full track to start from."""
     state = escape.state_at(track, hit - ESCAPE_LEAD)
-    if state is None:
-        return None
-    found = escape.search(world, state, hit + ESCAPE_AFTER, spec)
-    return found.ways_out
+    return None if state is None else escape.search(world, state, hit + ESCAPE_AFTER, spec, paths=paths)
 
 
 def score(world: World, track: dict[str, Any]) -> dict[str, Any]:
@@ -119,13 +124,13 @@ def score(world: World, track: dict[str, Any]) -> dict[str, Any]:
         kinds[kind] = kinds.get(kind, 0) + 1
         standing += kind == MOVER_INTO_STILL and len(event) > 4 and event[4] < STANDING  # speed at the hit
     ts = np.asarray(track.get("t", []), dtype=float)
-    hits = [e[0] for e in track.get("collision_events", []) if len(e) > 3 and e[3] == MOVER_INTO_STILL]
+    found = [ways_out(world, track, t) for t in hits_not_fleeing(track)]
     return {
         "world": world.name,
         "collisions": int(track.get("collisions", 0)),
         "collisions_by_kind": kinds,
         "hits_standing": standing,
-        "hit_ways_out": [ways_out(world, track, t) for t in hits],
+        "hit_ways_out": [None if f is None else f.ways_out for f in found],
         "longest_stall_s": round(longest_stall(ts, xs, ys), 2) if len(ts) == len(xs) else math.nan,
         "longest_confined_s": round(longest_stall(ts, xs, ys, CONFINED_RADIUS), 2) if len(ts) == len(xs) else math.nan,
         "min_clearance_m": round(float(min(clear)), 4) if clear else math.nan,

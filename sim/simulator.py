@@ -31,6 +31,11 @@ STANDING = 0.1  # [m/s] slower than this over FLEE_WINDOW, the robot stood (the 
 WALL_THICKNESS = 0.1  # [m]
 
 
+def outline(world: World) -> np.ndarray:
+    """The world's walls and furniture as the sonars and the body meet them: (x0, y0, x1, y1) rows."""
+    return np.array([[*a, *b] for a, b in world.static_segments(WALL_THICKNESS)], dtype=float).reshape(-1, 4)
+
+
 @dataclass(frozen=True)
 class RobotSpec:
     """A base close to the MIT robot's: round, slow, turns in place."""
@@ -76,8 +81,7 @@ class Simulator:
         self.t = 0.0
         self.space = pymunk.Space()
         self.space.gravity = (0.0, 0.0)
-        outline = world.static_segments(WALL_THICKNESS)
-        self._static = np.array([[*a, *b] for a, b in outline], dtype=float).reshape(-1, 4)
+        self._static = outline(world)
         for a, b in world.static_segments():
             seg = pymunk.Segment(self.space.static_body, a, b, WALL_THICKNESS / 2)
             seg.collision_type = WALL_T

@@ -68,6 +68,12 @@ class Mover:
     start: float = 0.0
     loop: bool = False
 
+    def corners(self, t: float) -> list[Point]:
+        """Its outline at sim time ``t`` (the simulator never turns a mover)."""
+        cx, cy = self.position(t)
+        hx, hy = self.size[0] / 2, self.size[1] / 2
+        return [(cx - hx, cy - hy), (cx + hx, cy - hy), (cx + hx, cy + hy), (cx - hx, cy + hy)]
+
     def position(self, t: float) -> Point:
         """Where the mover is at sim time ``t`` (it waits at the first point until ``start``)."""
         d = max(0.0, t - self.start) * self.speed
