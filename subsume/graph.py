@@ -109,9 +109,15 @@ def svg(system: System) -> str:
         out.append(f'<text x="{c[0]:.1f}" y="{c[1] + 4:.1f}" text-anchor="middle" font-weight="bold">{letter}</text>')
         out.append(f'<text x="{c[0] + 11:.1f}" y="{c[1] - 9:.1f}" font-size="9" fill="#555">{T:g}s</text>')
 
+    suppressed: dict[str, list[str]] = {}  # a module's suppressed inputs, each S node at its own height
+    for sink, inp in system.inputs.items():
+        if inp.suppressors:
+            suppressed.setdefault(sink.split(".")[0], []).append(sink)
     for sink, inp in system.inputs.items():
         dmod, dport = sink.split(".")
         b = anchor(dmod, "in")
+        if inp.suppressors and len(mine := suppressed[dmod]) > 1:
+            b = (b[0], b[1] + (mine.index(sink) - (len(mine) - 1) / 2) * 16)
         inhibited = {s: system.inhibitors.get(s, []) for s in inp.sources()}
         if inp.suppressors:
             # the S nodes sit on the wire just before the sink, the highest layer nearest the sink
