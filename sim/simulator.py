@@ -82,11 +82,11 @@ class Simulator:
         self.space = pymunk.Space()
         self.space.gravity = (0.0, 0.0)
         self._static = outline(world)
-        for a, b in world.static_segments():
-            seg = pymunk.Segment(self.space.static_body, a, b, WALL_THICKNESS / 2)
-            seg.collision_type = WALL_T
-            seg.friction = 0.3
-            self.space.add(seg)
+        for solid in world.solids(WALL_THICKNESS):  # the body meets exactly what the sonars see
+            shape = pymunk.Poly(self.space.static_body, solid)
+            shape.collision_type = WALL_T
+            shape.friction = 0.3
+            self.space.add(shape)
         self._movers: list[tuple[pymunk.Body, pymunk.Poly]] = []
         for m in world.movers:
             body = pymunk.Body(body_type=pymunk.Body.KINEMATIC)

@@ -126,18 +126,22 @@ class World:
     doors: list[Door] = field(default_factory=list)
     file: str = ""
 
-    def static_segments(self, thickness: float = 0.0) -> list[tuple[Point, Point]]:
-        """Every static outline as segments; with a thickness, each wall is the outline of a slab
-        (so a wall seen end-on still echoes, as a real one does)."""
-        segs: list[tuple[Point, Point]] = []
+    def solids(self, thickness: float) -> list[list[Point]]:
+        """Every static thing as a polygon: each wall a slab ``thickness`` thick, square at its ends
+        (so a wall seen end-on still echoes, as a real one does), each box its outline."""
+        out: list[list[Point]] = []
         for a, b in self.walls:
-            if thickness <= 0:
-                segs.append((a, b))
-                continue
             L = math.dist(a, b)
             nx, ny = -(b[1] - a[1]) / L * thickness / 2, (b[0] - a[0]) / L * thickness / 2
-            c = [(a[0] + nx, a[1] + ny), (b[0] + nx, b[1] + ny), (b[0] - nx, b[1] - ny), (a[0] - nx, a[1] - ny)]
-            segs += list(zip(c, c[1:] + c[:1], strict=True))
+            out.append([(a[0] + nx, a[1] + ny), (b[0] + nx, b[1] + ny), (b[0] - nx, b[1] - ny), (a[0] - nx, a[1] - ny)])
+        return out + [list(box.corners()) for box in self.boxes]
+
+    def static_segments(self, thickness: float = 0.0) -> list[tuple[Point, Point]]:
+        """Every static outline as segments: with a thickness, the edges of ``solids``; without, each
+        wall as its line and each box as its outline."""
+        if thickness > 0:
+            return [e for c in self.solids(thickness) for e in zip(c, c[1:] + c[:1], strict=True)]
+        segs: list[tuple[Point, Point]] = list(self.walls)
         for box in self.boxes:
             c = box.corners()
             segs += list(zip(c, c[1:] + c[:1], strict=True))

@@ -116,6 +116,32 @@ def test_a_collision_is_counted_once_per_contact() -> None:
     assert sim.collisions == 2
 
 
+@pytest.mark.parametrize(
+    "things",
+    [
+        {"wall": [{"points": [[1, -5], [1, 0]]}]},  # passing 3 cm beyond a wall's end
+        {"box": [{"center": [1, -0.5], "size": [1, 1]}], "wall": [{"points": [[5, -5], [5, -4]]}]},  # off a crate
+    ],
+)
+def test_the_body_meets_what_the_sonars_see(things: dict[str, object]) -> None:
+    """A robot driving past a wall's end or a crate 3 cm off what the sonars see of it does not touch
+    it (the bodies once had a 5 cm skin the sonars did not see: round caps, crates larger all round)."""
+    w = world.parse({"start": {"x": 0, "y": 0.23}, **things})
+    sim = Simulator(w)
+    sim.command(0.4, 0.0)
+    nearest = math.inf
+    for _ in range(600):
+        sim.step()
+        nearest = min(nearest, sim.clearance())
+    assert sim.collisions == 0
+    assert 0.02 < nearest < 0.04
+    sim = Simulator(world.parse({"start": {"x": 0, "y": 0.19}, **things}))  # 1 cm into it: a collision
+    sim.command(0.4, 0.0)
+    for _ in range(600):
+        sim.step()
+    assert sim.collisions == 1
+
+
 def test_moving_obstacles_follow_their_path() -> None:
     m = world.Mover((0.5, 0.5), ((0, 0), (2, 0), (2, 2)), speed=1.0, start=1.0)
     assert m.position(0.5) == (0, 0)
