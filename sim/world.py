@@ -139,13 +139,13 @@ class World:
     def static_segments(self, thickness: float = 0.0) -> list[tuple[Point, Point]]:
         """Every static outline as segments: with a thickness, the edges of ``solids``; without, each
         wall as its line and each box as its outline."""
+
+        def edges(c: list[Point]) -> list[tuple[Point, Point]]:
+            return list(zip(c, c[1:] + c[:1], strict=True))
+
         if thickness > 0:
-            return [e for c in self.solids(thickness) for e in zip(c, c[1:] + c[:1], strict=True)]
-        segs: list[tuple[Point, Point]] = list(self.walls)
-        for box in self.boxes:
-            c = box.corners()
-            segs += list(zip(c, c[1:] + c[:1], strict=True))
-        return segs
+            return [e for c in self.solids(thickness) for e in edges(c)]
+        return list(self.walls) + [e for box in self.boxes for e in edges(box.corners())]
 
     def bounds(self) -> tuple[float, float, float, float]:
         xs = [p[0] for s in self.static_segments() for p in s] or [0.0]
