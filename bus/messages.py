@@ -390,15 +390,6 @@ class Force(Message):
     y: float = rng(-1e6, 1e6)
 
 
-@message("approach")
-class Approach(Message):
-    """How fast each sonar's echo is coming towards the robot [m/s], the robot's own motion taken out
-    (FEELFORCE's judgement of the frame; 0 where nothing is judged to be coming), in the order of the
-    frame's ranges."""
-
-    closing: tuple[float, ...] = rng(0.0, 100.0)
-
-
 @message("heading")
 class Heading(Message):
     """A motion command: turn by ``angle`` (robot frame at sending time), then travel ``distance``."""

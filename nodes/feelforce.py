@@ -30,8 +30,6 @@ metre: the pair pushes square to their line, to the side with more room, felt wh
 ``pincer_lookahead`` seconds from now; the side is kept while the pincer lasts. One of the two may be
 keeping up with a robot fleeing from it, which no beam sees closing: behind a robot on the move a
 still thing falls back as fast as it drives, so one that does not is coming too.
-
-Each frame's judgement goes out too (``approach``: each echo's speed towards the robot), for ESCAPE.
 """
 
 from __future__ import annotations
@@ -42,7 +40,7 @@ from collections import deque
 from dataclasses import dataclass
 from typing import NamedTuple
 
-from ..bus.messages import Approach, Force, Odometry, Sonar
+from ..bus.messages import Force, Odometry, Sonar
 from .module import Module, Outputs, Ports, wrap_angle
 
 
@@ -58,7 +56,7 @@ class Judged(NamedTuple):
 
 class Feelforce(Module):
     inputs = {"sonar": Sonar, "odometry": Odometry}
-    outputs = {"force": Force, "approach": Approach}
+    outputs = {"force": Force}
 
     @dataclass
     class Params:
@@ -198,7 +196,7 @@ class Feelforce(Module):
         if push is not None:
             fx, fy = fx + push[0], fy + push[1]
             self.state = "pinched"
-        return {"force": Force(fx, fy), "approach": Approach(tuple(closing))}
+        return {"force": Force(fx, fy)}
 
     def pincer_push(self, ring: Sonar, judged: Judged, odo: Odometry | None, now: float) -> tuple[float, float] | None:
         """The push square to the line of two things closing from opposite sides, or None.

@@ -258,7 +258,7 @@ def test_sim_run_with_every_module_a_process_recorded(procs: Procs, tmp_path: Pa
     rep = sim_run(procs, tmp_path, *args)
     assert rep["collisions"] == 0
     assert rep["sim_time_s"] >= 59.9
-    assert len(rep["modules_alive_at_end"]) == 16  # 15 modules and the mediator (the adapter ended the run)
+    assert len(rep["modules_alive_at_end"]) == 15  # 14 modules and the mediator (the adapter ended the run)
     assert rep["path_length_m"] > 1.0
     assert (tmp_path / "r.png").stat().st_size > 10_000
     assert rep["watchdog_stops"] == 0 and rep["quiet_ends"] > 0, "TURN and FORWARD end quietly: no fault"
@@ -532,9 +532,9 @@ def test_chaos_kills_and_freezes_on_a_seeded_schedule_and_the_supervisor_restore
         assert actions.count("kill") + actions.count("pause") >= 5, r.stdout
         assert actions.count("pause") == actions.count("resume"), "every frozen module is thawed"
         # supervised with --restart always: level 0 is whole again, nothing left frozen
-        for m in ("feelforce", "runaway", "collide", "turn", "forward", "escape"):
+        for m in ("feelforce", "runaway", "collide", "turn", "forward"):
             assert wait_alive(bus, m, 15), m
-        assert wait_for_status_all(bus, ["feelforce", "runaway", "collide", "turn", "forward", "escape"])
+        assert wait_for_status_all(bus, ["feelforce", "runaway", "collide", "turn", "forward"])
     finally:
         bus.close()  # type: ignore[attr-defined]
     procs.stop(up, signal.SIGINT, timeout=20)

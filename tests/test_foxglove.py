@@ -19,7 +19,7 @@ SUBPROTOCOL = "foxglove.sdk.v1"  # what foxglove-sdk 0.30 servers speak (the pro
 
 
 def start_level0(router: Procs) -> None:
-    for m in ("feelforce", "runaway", "collide", "turn", "forward", "escape"):
+    for m in ("feelforce", "runaway", "collide", "turn", "forward"):
         router.start("node", m, "--system", "level0")
     router.start("mediator", "--system", "level0")
     router.start("adapter", "--system", "level0", "--world", "suite", "--speed", "2")

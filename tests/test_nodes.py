@@ -6,11 +6,9 @@ import math
 import random
 from collections.abc import Callable
 
-import numpy as np
 import pytest
 
 from subsume.bus.messages import (
-    Approach,
     Busy,
     Distance,
     Force,
@@ -27,7 +25,6 @@ from subsume.bus.messages import (
 from subsume.errors import ConfigError, PortError
 from subsume.nodes import load_node
 from subsume.nodes.module import NIL, Module, Ports, wrap_angle
-from subsume.sim.sonar import SonarRing, read
 
 A0 = math.radians(15)
 
@@ -609,109 +606,3 @@ def test_feelforce_feels_an_approaching_echo_where_it_will_be_but_not_its_own_mo
     assert drive_at("s3", 0.3, start=0.9) == "approached" and drive_at("s3", 0.0, start=0.9) == "feeling"
     assert drive_at("s3", 0.15, start=0.9) == "feeling"  # steering towards a wall at 25°: not something coming
     assert drive_at("s3", 0.6) == "feeling" and drive_at("s1", 0.6, start=0.9) == "feeling"
-
-
-def drive(v: float, w: float, seconds: float, dt: float = 0.05) -> list[tuple[float, float, float]]:
-    """Where a base holding speed ``v`` and turn rate ``w`` is at each ``dt`` (t, x, y), from the origin."""
-    x = y = th = 0.0
-    out = []
-    for k in range(round(seconds / dt)):
-        th += w * dt
-        x, y = x + v * math.cos(th) * dt, y + v * math.sin(th) * dt
-        out.append(((k + 1) * dt, x, y))
-    return out
-
-
-def coming(ring: Sonar, **at: float) -> Approach:
-    c = [0.0] * len(ring.ranges)
-    for k, v in at.items():
-        c[int(k[1:])] = v
-    return Approach(tuple(c))
-
-
-def test_escape_is_silent_while_nothing_comes_or_what_the_robot_does_gets_it_away() -> None:
-    s = Script(load_node("escape")())
-    wall = ring(s0=0.25, s11=0.25)  # a wall close ahead: COLLIDE's business, not ESCAPE's
-    assert s.step(0.0, sonar=wall, approach=coming(wall), odometry=odo()) == {}
-    ahead = ring(s0=0.6, s11=0.6)
-    came = coming(ahead, s0=0.3, s11=0.3)
-    backing = Odometry(0, 0, 0, 0, -0.35, 0)  # already backing off faster than it comes
-    assert s.step(0.05, sonar=ahead, approach=came, odometry=backing) == {}
-    assert s.m.state == NIL
-
-
-def test_escape_drives_a_standing_robot_out_of_the_way_then_hands_back() -> None:
-    """Something comes at a robot standing (turning in place) from ahead; ESCAPE moves it, and the
-    motion keeps its outline clear of where the thing will be; once nothing comes, it lets go."""
-    s = Script(load_node("escape")())
-    ahead, turning = ring(s0=0.5, s11=0.5), Odometry(0, 0, 0, 0, 0, 0.5)
-    assert s.step(0.0, sonar=ahead, approach=coming(ahead, s0=0.35, s11=0.35), odometry=turning) == {}, "one frame's"
-    out = s.step(0.05, sonar=ahead, approach=coming(ahead, s0=0.35, s11=0.35), odometry=turning)
-    assert s.m.state == "escaping" and set(out) == {"forward", "turn"}
-    v, w = out["forward"].v, out["turn"].w  # type: ignore[attr-defined]
-    assert out["forward"].w == 0 and out["turn"].v == 0  # type: ignore[attr-defined]
-    for t, x, y in drive(v, w, 1.0):
-        assert math.hypot(x - (0.7 - 0.35 * t), y) > 0.2, "it keeps off the thing coming along its beam"
-    clear = ring()
-    t, out = 0.1, {}
-    while s.m.state != NIL and t < 5:
-        out = s.step(t, sonar=clear, approach=coming(clear), odometry=odo())
-        t += 0.05
-    assert s.m.state == NIL and out["forward"].v == 0 and out["turn"].w == 0  # type: ignore[attr-defined]
-    assert s.step(t, sonar=clear, approach=coming(clear), odometry=odo()) == {}
-
-
-def test_escape_boxed_in_fore_and_aft_gets_out_of_the_way_never_into_a_wall() -> None:
-    """A wall 0.3 m behind the robot (COLLIDE halts the tail), one farther off on its left, and a crate coming from
-    ahead at the robot's own top speed: standing (turning in place, as TURN does when refused) it is hit
-    in under 2.5 seconds. FEELFORCE judges the sonar frames (the simulator's ring, cast against the
-    walls and the crate) and ESCAPE drives a base with the sim base's limits: it gets out of the crate's
-    way and touches nothing."""
-    walls = [(-0.5, -1.5, -0.5, 1.5), (-0.5, 1.5, 2.0, 1.5)]
-    son = SonarRing()
-
-    def crate(t: float) -> list[tuple[float, float, float, float]]:
-        x = max(-0.5 + 0.2, 1.2 - 0.35 * t)  # its centre; it stops at the wall
-        c = [(x - 0.2, -0.2), (x + 0.2, -0.2), (x + 0.2, 0.2), (x - 0.2, 0.2)]
-        return [(*c[k], *c[(k + 1) % 4]) for k in range(4)]
-
-    def gap(x: float, y: float, segs: list[tuple[float, float, float, float]]) -> float:
-        def one(x1: float, y1: float, x2: float, y2: float) -> float:
-            ex, ey = x2 - x1, y2 - y1
-            u = max(0.0, min(1.0, ((x - x1) * ex + (y - y1) * ey) / (ex * ex + ey * ey)))
-            return math.hypot(x - x1 - u * ex, y - y1 - u * ey)
-
-        return min(one(*seg) for seg in segs) - 0.2
-
-    def run(escape: bool) -> tuple[float, float, bool]:
-        ff, esc = Script(load_node("feelforce")()), Script(load_node("escape")())
-        x = y = th = v = w = s = 0.0
-        took, nearest = False, math.inf
-        for k in range(80):  # 4 s at 20 Hz
-            t = k * 0.05
-            segs = walls + crate(t)
-            frame = Sonar(tuple(read(son, (x, y, th), 0.2, np.array(segs))), son.max_range, son.angle0)
-            pose = Odometry(x, y, th, s, v, w)
-            judged = ff.step(t, sonar=frame, odometry=pose)["approach"]
-            out = esc.step(t, sonar=frame, approach=judged, odometry=pose) if escape else {}
-            took = took or esc.m.state == "escaping"
-            want = (out["forward"].v, out["turn"].w) if out else (0.0, 0.5)  # type: ignore[attr-defined]
-            for _ in range(5):  # the base, 10 ms steps: 1 m/s², 6 rad/s², 0.4 m/s, 2 rad/s
-                v += max(-0.01, min(0.01, max(-0.4, min(0.4, want[0])) - v))
-                w += max(-0.06, min(0.06, max(-2.0, min(2.0, want[1])) - w))
-                th += w * 0.01
-                x, y, s = x + v * math.cos(th) * 0.01, y + v * math.sin(th) * 0.01, s + abs(v) * 0.01
-                nearest = min(nearest, gap(x, y, walls + crate(t)))
-        return nearest, y, took
-
-    assert run(escape=False)[0] < 0, "turning in place, the robot is hit"
-    nearest, y, took = run(escape=True)
-    assert took
-    assert nearest > 0, f"the robot touched something ({nearest:.3f} m)"
-    assert abs(y) > 0.4, "it is out of the crate's way"
-
-
-def test_escape_ignores_a_judgement_of_another_frame_size() -> None:
-    s = Script(load_node("escape")())
-    ahead = ring(s0=0.5, s11=0.5)
-    assert s.step(0.0, sonar=ahead, approach=Approach((0.4,) * 8), odometry=odo()) == {}

@@ -20,7 +20,7 @@ pytestmark = pytest.mark.timeout(120)
 
 
 def start_robot(router: Procs) -> None:
-    for m in ("feelforce", "runaway", "collide", "turn", "forward", "escape"):
+    for m in ("feelforce", "runaway", "collide", "turn", "forward"):
         router.start("node", m, "--system", "level0")
     router.start("mediator", "--system", "level0")
     router.start("adapter", "--system", "level0", "--world", "suite", "--speed", "4")
@@ -104,7 +104,7 @@ def test_a_replay_puts_the_recorded_payloads_back_in_order_and_a_module_alone_sa
     assert rec.stderr is not None
     while b"recording" not in rec.stderr.readline():  # subscribed: nothing the robot says is missed
         assert rec.poll() is None
-    for m in ("feelforce", "runaway", "collide", "turn", "forward", "escape", "wander", "avoid"):
+    for m in ("feelforce", "runaway", "collide", "turn", "forward", "wander", "avoid"):
         router.start("node", m, "--system", "wander")
     router.start("mediator", "--system", "wander")
     router.start("adapter", "--system", "wander", "--world", "suite", "--speed", "4")

@@ -38,7 +38,7 @@ def test_routes_bypass_the_mediator_unless_mediated() -> None:
     s = wiring.load("wander")
     assert s.route("feelforce.sonar") == "subsume/robot/out/robot/sonar"
     assert s.route("turn.heading") == "subsume/robot/in/turn/heading"
-    assert [i.sink for i in s.mediated_inputs("robot")] == ["turn.heading", "robot.turn", "robot.forward"]
+    assert [i.sink for i in s.mediated_inputs("robot")] == ["turn.heading"]
     assert s.mediated_inputs("offboard") == []
 
 
@@ -183,7 +183,7 @@ def test_graph_draws_s_and_i_nodes(tmp_path: Path) -> None:
     from subsume.graph import svg
 
     out = svg(wiring.load("explore"))
-    assert out.startswith("<svg") and out.count(">S<") == 4 and out.count(">I<") == 1
+    assert out.startswith("<svg") and out.count(">S<") == 2 and out.count(">I<") == 1
     for m in ("feelforce", "pathplan", "whenlook"):
         assert f">{m}<" in out
 
@@ -191,7 +191,7 @@ def test_graph_draws_s_and_i_nodes(tmp_path: Path) -> None:
 def test_level0_asks_for_realtime_and_a_module_may_say_otherwise(tmp_path: Path) -> None:
     s = wiring.load("explore")
     rt = {m for m, spec in s.modules.items() if spec.priority == "realtime"}
-    assert rt == {"feelforce", "runaway", "collide", "turn", "forward", "escape"}
+    assert rt == {"feelforce", "runaway", "collide", "turn", "forward"}
     write(
         tmp_path,
         "base",
