@@ -19,7 +19,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from .simulator import RobotSpec, outline
-from .world import World
+from .world import World, edges
 
 SPEEDS = (-1.0, -0.5, 0.0, 0.5, 1.0)  # of the base's top speed
 TURNS = (-1.0, -0.5, 0.0, 0.5, 1.0)  # of its top turn rate
@@ -50,7 +50,7 @@ def _mover_segments(world: World, t: float) -> np.ndarray:
     out = []
     for m in world.movers:
         c = m.corners(t)
-        out += [[*p, *q] for p, q in zip(c, c[1:] + c[:1], strict=True)]
+        out += [[*p, *q] for p, q in edges(c)]
     return np.array(out, dtype=float).reshape(-1, 4)
 
 

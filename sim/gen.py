@@ -377,7 +377,7 @@ def _segments(plan: Plan) -> np.ndarray:
 
 def _box_segments(center: tuple[float, float], size: tuple[float, float], angle: float) -> np.ndarray:
     c = worlds.Box(center, size, angle).corners()
-    return np.array([[*a, *b] for a, b in zip(c, c[1:] + c[:1], strict=True)])
+    return np.array([[*a, *b] for a, b in worlds.edges(c)])
 
 
 def _furnish(plan: Plan, rng: random.Random, crates: int, pillars: int) -> None:
@@ -386,7 +386,7 @@ def _furnish(plan: Plan, rng: random.Random, crates: int, pillars: int) -> None:
     doors = [((g.a + g.b) / 2, g.coord) if g.axis == "y" else (g.coord, (g.a + g.b) / 2) for g in plan.gaps]
     segs = _segments(plan)
     # each mover's lane: its path, with its half-size and the floor beside it kept free
-    lane_list = [[*p, *q] for m in plan.movers for p, q in zip(m["path"], m["path"][1:] + m["path"][:1], strict=True)]
+    lane_list = [[*p, *q] for m in plan.movers for p, q in worlds.edges(m["path"])]
     lanes = np.array(lane_list, dtype=float) if lane_list else None
     lane_need = max((math.hypot(*m["size"]) / 2 + FREE_BESIDE for m in plan.movers), default=0.0)
     for k in range(crates + pillars):
@@ -584,7 +584,7 @@ def check(w: worlds.World) -> list[str]:
 def _inside(poly: tuple[tuple[float, float], ...], px: np.ndarray, py: np.ndarray) -> np.ndarray:
     """Point-in-polygon for every grid point at once (even-odd rule)."""
     inside = np.zeros(px.shape, dtype=bool)
-    for (x1, y1), (x2, y2) in zip(poly, poly[1:] + poly[:1], strict=True):
+    for (x1, y1), (x2, y2) in worlds.edges(poly):
         if y1 == y2:
             continue
         crosses = ((y1 > py) != (y2 > py)) & (px < x1 + (py - y1) * (x2 - x1) / (y2 - y1))

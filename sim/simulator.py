@@ -19,7 +19,7 @@ import pymunk
 
 from . import sonar
 from .readings import Readings
-from .world import World
+from .world import World, edges
 
 ROBOT_T, WALL_T, MOVER_T = 1, 2, 3
 # collision kinds: into a wall or furniture; into a mover; hit by a mover while getting away (at
@@ -217,7 +217,7 @@ class Simulator:
         extra = []
         for body, poly in self._movers:
             vs = [body.local_to_world(v) for v in poly.get_vertices()]
-            extra += [[a.x, a.y, b.x, b.y] for a, b in zip(vs, vs[1:] + vs[:1], strict=True)]
+            extra += [[a.x, a.y, b.x, b.y] for a, b in edges(vs)]
         return np.vstack([self._static, np.array(extra)])
 
     def _distances(self, segs: np.ndarray) -> np.ndarray:

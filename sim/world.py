@@ -36,15 +36,22 @@ from __future__ import annotations
 import itertools
 import math
 import tomllib
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import Any, TypeVar
 
 from ..errors import ConfigError
 
 WORLDS_DIR = Path(__file__).resolve().parent / "worlds"
 
 Point = tuple[float, float]
+T = TypeVar("T")
+
+
+def edges(corners: Sequence[T]) -> list[tuple[T, T]]:
+    """A closed outline's sides: each corner with the next, the last with the first."""
+    return list(zip(corners, [*corners[1:], *corners[:1]], strict=True))
 
 
 @dataclass(frozen=True)
@@ -101,7 +108,7 @@ class Room:
         x, y = p
         inside = False
         pts = self.polygon
-        for (x1, y1), (x2, y2) in zip(pts, pts[1:] + pts[:1], strict=True):
+        for (x1, y1), (x2, y2) in edges(pts):
             if (y1 > y) != (y2 > y) and x < x1 + (y - y1) * (x2 - x1) / (y2 - y1):
                 inside = not inside
         return inside
@@ -139,10 +146,6 @@ class World:
     def static_segments(self, thickness: float = 0.0) -> list[tuple[Point, Point]]:
         """Every static outline as segments: with a thickness, the edges of ``solids``; without, each
         wall as its line and each box as its outline."""
-
-        def edges(c: list[Point]) -> list[tuple[Point, Point]]:
-            return list(zip(c, c[1:] + c[:1], strict=True))
-
         if thickness > 0:
             return [e for c in self.solids(thickness) for e in edges(c)]
         return list(self.walls) + [e for box in self.boxes for e in edges(box.corners())]

@@ -126,20 +126,21 @@ def test_a_collision_is_counted_once_per_contact() -> None:
 def test_the_body_meets_what_the_sonars_see(things: dict[str, object]) -> None:
     """A robot driving past a wall's end or a crate 3 cm off what the sonars see of it does not touch
     it (the bodies once had a 5 cm skin the sonars did not see: round caps, crates larger all round)."""
-    w = world.parse({"start": {"x": 0, "y": 0.23}, **things})
-    sim = Simulator(w)
-    sim.command(0.4, 0.0)
-    nearest = math.inf
-    for _ in range(600):
-        sim.step()
-        nearest = min(nearest, sim.clearance())
-    assert sim.collisions == 0
+
+    def drive_past(y: float) -> tuple[int, float]:
+        """Collisions and the nearest clearance, driving along x from (0, ``y``)."""
+        sim = Simulator(world.parse({"start": {"x": 0, "y": y}, **things}))
+        sim.command(0.4, 0.0)
+        nearest = math.inf
+        for _ in range(600):
+            sim.step()
+            nearest = min(nearest, sim.clearance())
+        return sim.collisions, nearest
+
+    collisions, nearest = drive_past(0.23)
+    assert collisions == 0
     assert 0.02 < nearest < 0.04
-    sim = Simulator(world.parse({"start": {"x": 0, "y": 0.19}, **things}))  # 1 cm into it: a collision
-    sim.command(0.4, 0.0)
-    for _ in range(600):
-        sim.step()
-    assert sim.collisions == 1
+    assert drive_past(0.19)[0] == 1  # 1 cm into it: a collision
 
 
 def test_moving_obstacles_follow_their_path() -> None:
