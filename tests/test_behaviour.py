@@ -254,8 +254,9 @@ def test_sim_run_with_every_module_a_process_recorded(procs: Procs, tmp_path: Pa
     # at speed 2 the adapter's 0.3 s watchdog (bus time) is 150 ms of wall time: at 4 it was 75 ms, and a
     # process delayed that long on 2 busy cores, while TURN steers the whole way, counted as a fault
     run = tmp_path / "run.mcap"
+    logs = tmp_path / "logs"
     args = ("--system", "explore", "--duration", "60", "--speed", "2", "--seed", "1", "--record", str(run))
-    rep = sim_run(procs, tmp_path, *args)
+    rep = sim_run(procs, tmp_path, *args, "--logs", str(logs))
     assert rep["collisions"] == 0
     assert rep["sim_time_s"] >= 59.9
     assert len(rep["modules_alive_at_end"]) == 15  # 14 modules and the mediator (the adapter ended the run)
@@ -265,8 +266,12 @@ def test_sim_run_with_every_module_a_process_recorded(procs: Procs, tmp_path: Pa
     for field in ("min_clearance_m", "rooms_visited", "door_passages", "coverage", "wall_time_s", "commands_clamped"):
         assert field in rep
     # --record: a recorder started before the modules kept the run, and says which system and world
+    said = (logs / "recorder.log").read_text()[-2000:]
+    assert rep["exit_codes"]["recorder"] == 0, f"the recorder ended {rep['exit_codes']['recorder']}:\n{said}"
     info = procs.run("info", str(run))
-    assert info.returncode == 0 and "cut short" not in info.stdout and "out/pathplan/attract" in info.stdout
+    head = info.stdout.split("\n", 1)[0]
+    assert info.returncode == 0 and "cut short" not in head, f"{head}\nthe recorder said:\n{said}"
+    assert "out/pathplan/attract" in info.stdout, info.stdout
     # each module's runner journaled its steps: every one, run alone on what it had, says what it said
     r = procs.run("replay", str(run), "--into", "turn")
     assert r.returncode == 0 and "as its journal says" in r.stdout and "exactly" in r.stdout, r.stdout

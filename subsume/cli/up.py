@@ -12,6 +12,7 @@ from __future__ import annotations
 import json
 import os
 import shutil
+import signal
 import socket
 import sys
 import tempfile
@@ -49,6 +50,9 @@ from .common import (
     hw_args,
     settings,
 )
+
+STOP_GRACE = 3.0  # [s] from SIGTERM to SIGKILL for a module, the adapter, a mediator, the router
+RECORDER_GRACE = 10.0  # [s] the recorder's: it closes the file (its summary and index) as it stops
 
 
 def _port_free(port: int, host: str = "127.0.0.1") -> bool:
@@ -332,7 +336,11 @@ class Stack:
         mods = [n for n in L.children if n not in ("robot", "router", "recorder") and not n.startswith("mediator@")]
         mediators = [n for n in L.children if n.startswith("mediator@")]
         for group in (mods, ["robot"], mediators, ["recorder"], ["router"]):
-            codes.update(L.stop_many(group))
+            grace = RECORDER_GRACE if group == ["recorder"] else STOP_GRACE
+            stopped = L.stop_many(group, grace)
+            for name in [n for n, rc in stopped.items() if rc == -signal.SIGKILL]:
+                typer.echo(f"{name} did not stop within {grace:g} s of SIGTERM: killed", err=True)
+            codes.update(stopped)
         if self.bus is not None:
             self.bus.close()
             self.bus = None
