@@ -1,6 +1,10 @@
 """COLLIDE: monitors just the front two sonars; while something is in the robot's path it sends
 "halt" to FORWARD, which then allows no forward motion, only turning (Brooks 1986, level 0). The
-robot also backs away tail first (TURN), so COLLIDE watches the rear two the same way, on "back"."""
+robot also backs away tail first (TURN), so COLLIDE watches the rear two the same way, on "back".
+
+It says its judgement of both ends on every sonar frame, halt or clear, not only when it changes:
+FORWARD takes COLLIDE's silence for a fault (a COLLIDE killed or frozen guards nothing) and drives
+no further that way until it speaks again."""
 
 from __future__ import annotations
 
@@ -31,11 +35,7 @@ class Collide(Module):
         ends = {"halt": min(r[0], r[-1]), "back": min(r[half - 1], r[half])}  # either side of nose and tail
         out: Outputs = {}
         for port, d in ends.items():
-            near = d < self.p.distance
-            if near:
-                out[port] = Halt(True)
-            elif self.blocked[port]:
-                out[port] = Halt(False)
-            self.blocked[port] = near
+            self.blocked[port] = d < self.p.distance
+            out[port] = Halt(self.blocked[port])
         self.state = "halting" if self.blocked["halt"] else ("backing" if self.blocked["back"] else NIL)
         return out

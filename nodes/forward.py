@@ -1,6 +1,10 @@
 """FORWARD: makes the robot travel the distance TURN handed over, nose first or, for a negative
 distance, tail first. While COLLIDE's halt for that end is present there is no motion that way
-(turning is still allowed): a halt stops the motion in progress (Brooks 1986, level 0)."""
+(turning is still allowed): a halt stops the motion in progress (Brooks 1986, level 0).
+
+COLLIDE speaks for each end on every sonar frame; once it has spoken, ``guard`` seconds without a
+word from it count as a halt: a COLLIDE killed or frozen in front of a wall must not leave FORWARD
+driving into it. An end nothing ever spoke for (a system without COLLIDE) is not held."""
 
 from __future__ import annotations
 
@@ -20,7 +24,7 @@ class Forward(Module):
         v_max: float = 0.35  # [m/s]
         v_min: float = 0.05
         gain: float = 1.0  # slow down over the last metre
-        halt_hold: float = 0.2  # a halt counts as present this long after it arrived [s]
+        guard: float = 0.5  # COLLIDE's silence this long [s] halts its end (0.17 m at v_max)
 
     def reset(self) -> None:
         super().reset()
@@ -30,8 +34,9 @@ class Forward(Module):
         self.unheard = False  # a distance came before the first odometry: act on it when that comes
 
     def halted(self, ports: Ports, now: float, sign: float) -> bool:
-        h = ports.fresh("halt" if sign > 0 else "back", Halt, now, self.p.halt_hold)
-        return h is not None and h.active
+        end = "halt" if sign > 0 else "back"
+        h = ports.get(end, Halt)
+        return h is not None and (h.active or ports.age(end, now) > self.p.guard)
 
     def step(self, ports: Ports, now: float) -> Outputs:
         odo = ports.get("odometry", Odometry)
@@ -53,7 +58,7 @@ class Forward(Module):
                 self.s0, self.goal, self.sign = odo.s, abs(cmd.d), sign
         if self.state != NIL and self.halted(ports, now, self.sign):
             self.state = NIL
-        if self.state != NIL:
+        if self.state != NIL and (fresh_cmd or ports.new("odometry")):  # not again on each of COLLIDE's words
             remaining = self.goal - (odo.s - self.s0)
             if remaining <= 0.01:
                 self.state = NIL

@@ -156,6 +156,25 @@ def test_degradation_kill_and_revive_layers_mid_run() -> None:
     assert report(L)["collisions"] == 0
 
 
+def test_a_robot_whose_collide_is_gone_drives_no_further_until_it_is_back() -> None:
+    """COLLIDE is what guards FORWARD's motion: with it killed (or frozen) the robot may turn but not
+    travel, from half a second after its last word until it speaks again; then it goes on."""
+    s = wiring.load("explore")
+    s.modules["wander"].params["seed"] = 1
+    L = Lockstep(s, sim_base(world.load("suite"), seed=1))
+    tr = L.base.sim.track
+    L.run(30.0)
+    L.kill("collide")
+    L.run(31.0)
+    k = len(tr.x)
+    L.run(90.0)
+    assert max(math.dist((tr.x[k], tr.y[k]), p) for p in zip(tr.x[k:], tr.y[k:], strict=True)) < 0.02
+    L.revive("collide")
+    L.run(150.0)
+    assert math.dist((tr.x[k], tr.y[k]), (tr.x[-1], tr.y[-1])) > 0.5
+    assert report(L)["collisions"] == 0
+
+
 def test_wall_following_settles_at_a_distance_set_by_walls_strength() -> None:
     """The normal components cancel at one distance: it settles, and a stronger WALL holds it closer."""
     sys.path.insert(0, str(ROOT))

@@ -88,12 +88,15 @@ def test_runaway_caught_between_a_wall_ahead_and_something_behind_runs_the_neare
 
 
 def test_collide_halts_while_something_is_in_front_then_releases() -> None:
+    """It says both ends' judgement on every frame: its silence is a fault FORWARD can see."""
     s = Script(load_node("collide")(distance=0.4))
-    assert s.step(0, sonar=ring(s1=0.1)) == {}  # 45° is not in the path
-    assert s.step(1, sonar=ring(s11=0.3)) == {"halt": Halt(True)}
-    assert s.step(2, sonar=ring(s0=0.2)) == {"halt": Halt(True)}
-    assert s.step(3, sonar=ring()) == {"halt": Halt(False)}
-    assert s.step(4, sonar=ring()) == {}
+    clear = Halt(False)
+    assert s.step(0, sonar=ring(s1=0.1)) == {"halt": clear, "back": clear}  # 45° is not in the path
+    assert s.step(1, sonar=ring(s11=0.3)) == {"halt": Halt(True), "back": clear}
+    assert s.step(2, sonar=ring(s0=0.2)) == {"halt": Halt(True), "back": clear}
+    assert s.m.state == "halting"
+    assert s.step(3, sonar=ring()) == {"halt": clear, "back": clear}
+    assert s.m.state == NIL
 
 
 def test_turn_rotates_then_hands_over_to_forward_then_idles() -> None:
@@ -176,8 +179,31 @@ def test_forward_travels_the_distance_and_a_halt_stops_it() -> None:
     out = s.step(0.45, halt=Halt(True))
     assert out["busy"] == Busy(False) and out["forward"].v == 0  # type: ignore[attr-defined]
     assert s.step(0.5, distance=Distance(1.0)) == {"busy": Busy(False)}  # refused while the halt is present
-    out = s.step(1.0, distance=Distance(1.0))  # the halt is stale: go
+    s.step(0.9, halt=Halt(False))  # clear
+    out = s.step(1.0, distance=Distance(1.0))
     assert out["busy"] == Busy(True)
+
+
+def test_forward_takes_collides_silence_for_a_halt_until_it_speaks_again() -> None:
+    """A COLLIDE killed or frozen guards nothing: once it has spoken for an end, ``guard`` seconds
+    without a word stop the motion that way (not the other: backing away is still let); an end
+    nothing ever spoke for is not held."""
+    s = Script(load_node("forward")(v_max=0.3, guard=0.5))
+    s.step(0, odometry=odo(s=0.0), halt=Halt(False), back=Halt(False))
+    assert s.step(0.05, distance=Distance(2.0))["busy"] == Busy(True)
+    assert s.step(0.1, halt=Halt(False)) == {}  # a word from COLLIDE is not a new motor command
+    assert s.step(0.5, odometry=odo(s=0.1))["forward"].v == pytest.approx(0.3)  # type: ignore[attr-defined]
+    out = s.step(0.65, odometry=odo(s=0.15))  # 0.55 s since COLLIDE's last word
+    assert out["forward"].v == 0 and out["busy"] == Busy(False) and s.m.state == NIL  # type: ignore[attr-defined]
+    assert s.step(0.7, distance=Distance(1.0)) == {"busy": Busy(False)}  # refused while it is silent
+    assert s.step(0.75, back=Halt(False)) == {}
+    assert s.step(0.8, distance=Distance(-1.0))["busy"] == Busy(True)  # the rear is guarded: back away
+    s.step(0.85, back=Halt(False), halt=Halt(False))  # it speaks again
+    out = s.step(0.9, distance=Distance(1.0))
+    assert s.m.state == "driving" and out["forward"].v == pytest.approx(0.3)  # type: ignore[attr-defined]
+    unguarded = Script(load_node("forward")(v_max=0.3))
+    unguarded.step(0, odometry=odo(s=0.0))
+    assert unguarded.step(5.0, distance=Distance(1.0))["busy"] == Busy(True)
 
 
 def test_avoid_holds_an_attraction_gone_silent_for_its_leg_perturbing_it_afresh() -> None:
@@ -399,14 +425,14 @@ def test_forward_reverses_a_negative_distance_and_only_the_rear_halt_stops_that(
     out = s.step(0.1, distance=Distance(-1.0))
     assert out["forward"].v == pytest.approx(-0.3) and s.m.state == "reversing"  # type: ignore[attr-defined]
     out = s.step(0.15, halt=Halt(True))  # something in front: no matter, it is backing away
-    assert out["forward"].v == pytest.approx(-0.3)  # type: ignore[attr-defined]
+    assert "forward" not in out and s.m.state == "reversing"
     out = s.step(0.2, back=Halt(True))  # something behind: stop
     assert out["forward"].v == 0 and out["busy"] == Busy(False)  # type: ignore[attr-defined]
 
 
 def test_collide_watches_the_rear_pair_on_back() -> None:
     s = Script(load_node("collide")(distance=0.4))
-    assert s.step(0, sonar=ring(s5=0.3)) == {"back": Halt(True)}  # 165°: just off the tail
+    assert s.step(0, sonar=ring(s5=0.3)) == {"back": Halt(True), "halt": Halt(False)}  # 165°: just off the tail
     assert s.step(1, sonar=ring(s6=0.3, s0=0.2)) == {"back": Halt(True), "halt": Halt(True)}
     assert s.step(2, sonar=ring()) == {"back": Halt(False), "halt": Halt(False)}
 
