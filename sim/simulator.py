@@ -4,9 +4,11 @@ Nothing here knows the bus. The hardware adapter's ``sim`` backend owns one :cla
 commands it with :meth:`command` and advances it with :meth:`step`.
 
 The robot is a round differential-drive base. Its wheels are velocity-controlled with acceleration
-limits; pymunk resolves contacts, and any contact of the robot with a wall or obstacle that begins is
-counted as one collision, of one of the kinds in ``COLLISION_KINDS``: with a mover, the blame goes
-by who was closing on whom along the line between them.
+limits; pymunk resolves contacts (the wheels slip against what the robot touches, and a mover shoves
+it), and any contact of the robot with a wall or obstacle that begins is counted as one collision
+(one that begins within ``REJOIN`` of the last one's end is that one), of one of the kinds in
+``COLLISION_KINDS``: with a mover, the blame goes by who was closing on whom along the line between
+them.
 """
 
 from __future__ import annotations
@@ -28,6 +30,8 @@ STATIC, ROBOT_INTO_MOVER, MOVER_INTO_FLEEING, MOVER_INTO_STILL = "static", "robo
 COLLISION_KINDS = (STATIC, ROBOT_INTO_MOVER, MOVER_INTO_FLEEING, MOVER_INTO_STILL)
 FLEE_WINDOW, FLEE_SPEED = 0.5, 0.05  # [s], [m/s]
 STANDING = 0.1  # [m/s] slower than this over FLEE_WINDOW, the robot stood (the issue's measure)
+REJOIN = 0.1  # [s] a contact that begins this soon after the last ended is that one (a corner's shove)
+COLLISION_SLOP = 0.002  # [m] the overlap pymunk lets be (its default, 0.1, is half the robot's radius)
 WALL_THICKNESS = 0.1  # [m]
 
 
@@ -81,6 +85,7 @@ class Simulator:
         self.t = 0.0
         self.space = pymunk.Space()
         self.space.gravity = (0.0, 0.0)
+        self.space.collision_slop = COLLISION_SLOP
         self._static = outline(world)
         for solid in world.solids(WALL_THICKNESS):  # the body meets exactly what the sonars see
             shape = pymunk.Poly(self.space.static_body, solid)
@@ -105,6 +110,7 @@ class Simulator:
         self.shape.friction = 0.3
         self.space.add(self.body, self.shape)
         self.contacts = 0
+        self._parted = -math.inf  # when the last contact ended
         self.collisions = 0
         self.space.on_collision(ROBOT_T, WALL_T, begin=self._begin, separate=self._separate)
         self.space.on_collision(ROBOT_T, MOVER_T, begin=self._begin, separate=self._separate)
@@ -120,7 +126,7 @@ class Simulator:
     # -- collisions -----------------------------------------------------------------------------
 
     def _begin(self, arbiter: pymunk.Arbiter, space: pymunk.Space, data: object) -> None:
-        if self.contacts == 0:
+        if self.contacts == 0 and self.t - self._parted > REJOIN:
             self.collisions += 1
             p = self.body.position
             other = next((s for s in arbiter.shapes if s is not self.shape), None)
@@ -154,6 +160,8 @@ class Simulator:
 
     def _separate(self, arbiter: pymunk.Arbiter, space: pymunk.Space, data: object) -> None:
         self.contacts = max(0, self.contacts - 1)
+        if self.contacts == 0:
+            self._parted = self.t
 
     # -- control --------------------------------------------------------------------------------
 
@@ -175,12 +183,12 @@ class Simulator:
         self._v += max(-dv, min(dv, v_cmd - self._v))
         self._w += max(-dw, min(dw, w_cmd - self._w))
         th = self.body.angle
-        self.body.velocity = (self._v * math.cos(th), self._v * math.sin(th))
-        self.body.angular_velocity = self._w
         for m, (body, _) in zip(self.world.movers, self._movers, strict=True):
             x0, y0 = body.position
             x1, y1 = m.position(self.t + dt)
             body.velocity = ((x1 - x0) / dt, (y1 - y0) / dt)
+        self.body.velocity = self._in_contact(self._v * math.cos(th), self._v * math.sin(th))
+        self.body.angular_velocity = self._w
         p0, a0 = self.body.position, self.body.angle
         self.space.step(dt)
         self.t += dt
@@ -205,6 +213,27 @@ class Simulator:
         ox, oy, oth, os_ = self._odo
         mid = oth + dth / 2
         self._odo = [ox + d * math.cos(mid), oy + d * math.sin(mid), oth + dth, os_ + abs(d)]
+
+    def _in_contact(self, vx: float, vy: float) -> tuple[float, float]:
+        """The wheels' velocity as the robot can have it: a body it touches takes away the part that
+        drives into it (the wheels slip), and a mover shoves it along. Set as it is every step, the
+        wheels' velocity would drive the robot on into a wall, and keep it still under a mover, until
+        the solver's overlap correction balanced it (7 cm deep at 0.4 m/s)."""
+        pushes: list[tuple[float, float, float, float]] = []
+
+        def touching(arb: pymunk.Arbiter) -> None:
+            n = arb.contact_point_set.normal  # from the arbiter's first shape to its second
+            first, second = arb.shapes
+            other, sign = (second, 1.0) if first is self.shape else (first, -1.0)
+            u = other.body.velocity if other.body is not None else pymunk.Vec2d(0.0, 0.0)
+            pushes.append((sign * n.x, sign * n.y, u.x, u.y))
+
+        self.body.each_arbiter(touching)
+        for nx, ny, ux, uy in pushes:  # n: from the robot towards what it touches
+            closing = (vx - ux) * nx + (vy - uy) * ny
+            if closing > 0:
+                vx, vy = vx - closing * nx, vy - closing * ny
+        return vx, vy
 
     @property
     def encoders(self) -> tuple[int, int]:

@@ -117,6 +117,33 @@ def test_a_collision_is_counted_once_per_contact() -> None:
 
 
 @pytest.mark.parametrize(
+    "things, drive",
+    [
+        ({"wall": [{"points": [[0.5, -5], [0.5, 5]]}]}, 0.4),  # driven on into a wall
+        # a cart that comes on at a standing robot and parks where the robot's middle was
+        (
+            {
+                "wall": [{"points": [[5, -5], [5, 5]]}],
+                "mover": [{"size": [0.4, 0.4], "path": [[-1.5, 0.0], [-0.1, 0.0]], "speed": 0.35}],
+            },
+            0.0,
+        ),
+    ],
+)
+def test_bodies_in_contact_touch_and_do_not_sink_into_each_other(things: dict[str, object], drive: float) -> None:
+    """pymunk's default collision slop lets shapes overlap by 0.1 m, half the robot's radius: a robot
+    driven into a wall, or one a cart parked on, sat up to 12 cm inside it, and could not turn."""
+    sim = Simulator(world.parse({"start": {"x": 0, "y": 0}, **things}))
+    sim.command(drive, 0.0)
+    deepest = math.inf
+    for _ in range(800):
+        sim.step()
+        deepest = min(deepest, sim.clearance())
+    assert sim.collisions == 1
+    assert -0.01 < deepest < 0.0
+
+
+@pytest.mark.parametrize(
     "things",
     [
         {"wall": [{"points": [[1, -5], [1, 0]]}]},  # passing 3 cm beyond a wall's end
