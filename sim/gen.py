@@ -16,6 +16,7 @@ Nothing here knows the bus. ``subsume sim gen`` writes the TOML that :mod:`sim.w
 from __future__ import annotations
 
 import itertools
+import json
 import math
 import random
 from collections import deque
@@ -603,7 +604,7 @@ def to_toml(data: dict[str, Any]) -> str:
         if isinstance(v, int):
             return str(v)
         if isinstance(v, str):
-            return '"' + v.replace("\\", "\\\\").replace('"', '\\"') + '"'
+            return json.dumps(v)  # a TOML basic string: JSON's escapes (a newline in a description too)
         if isinstance(v, list):
             return "[" + ", ".join(val(x) for x in v) + "]"
         if isinstance(v, dict):

@@ -32,6 +32,14 @@ def test_generated_worlds_are_valid_and_repeatable(kind: str) -> None:
         assert any(world.parse(gen.generate(s, kind)).movers for s in range(6)), "movers come"
 
 
+def test_a_world_written_as_toml_keeps_any_description() -> None:
+    """A description over lines, with quotes, a backslash and a degree sign is read back as written
+    (a newline once made the file unreadable)."""
+    data = gen.generate(1, "rooms")
+    data["description"] = 'walls at 25°,\na "door" near a corner \\ and a tab\t'
+    assert tomllib.loads(gen.to_toml(data))["description"] == data["description"]
+
+
 def test_multi_room_kinds_have_rooms_joined_by_doors() -> None:
     for kind in ("rooms", "corridors"):
         counts = [len({r.name for r in world.parse(gen.generate(s, kind)).rooms}) for s in range(8)]
