@@ -225,6 +225,21 @@ def test_the_floor_plans_issue_13_complained_of() -> None:
     assert sum("room-b" in r["rooms_visited"] for r in hall) >= 2, "seldom followed the wall round the bend"
 
 
+@pytest.mark.timeout(300)
+@pytest.mark.parametrize("system", ["doors", "explore"])
+def test_a_floor_plan_unlike_the_generators_hexagons(system: str) -> None:
+    """Two hexagonal rooms (120° corners, a door in a side at 60° to the axes, a pillar at 45°): no
+    wall or corner is square (every one of the generator's is). Both robots, as benchmarks/probes.py
+    runs them (seeds 1-3): never into anything, never stalled, and through the door every time."""
+    from subsume import robustness
+
+    for seed in (1, 2, 3):
+        r = robustness.run_job(robustness.Job(system, "hexagons", "probe", seed, 600.0))
+        assert "error" not in r, r.get("error")
+        assert r["collisions"] == 0 and r["longest_stall_s"] <= 60.0, (r["key"], r["collisions_by_kind"])
+        assert set(r["rooms_visited"]) == {"a", "b"}, r["key"]
+
+
 def test_wall_robot_degrades_kill_doors_then_wall() -> None:
     """Kill level 2 (DOOR, SEEK, ...): plain wall following resumes. Kill WALL: level 0 keeps it safe."""
     s = wiring.load("doors")
