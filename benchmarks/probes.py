@@ -18,7 +18,6 @@ ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
 from subsume import robustness  # noqa: E402
-from subsume.sim import world  # noqa: E402
 
 WORLDS = ("slanted", "hexagons", "zigzag", "big-hall", "dead-end", "narrow-mouth")
 SYSTEMS = ("doors", "explore")
@@ -26,12 +25,10 @@ SYSTEMS = ("doors", "explore")
 
 def one(args: tuple[str, str, int, float]) -> dict[str, Any]:
     name, system, seed, duration = args
-    path = str(world.WORLDS_DIR / f"{name}.toml")
-    rep, track = robustness.run_lockstep(robustness.Job(system, path, "probe", seed, duration))
-    every = max(1, round(robustness.TRACK_STEP / 0.05))
-    thin = {k: v[::every] if isinstance(v, list) and k != "collision_events" else v for k, v in track.items()}
-    rooms = len(world.load(path).rooms)
-    return {**rep, "system": system, "world": path, "seed": seed, "track": thin, "rooms_in_world": rooms}
+    row = robustness.run_job(robustness.Job(system, name, "probe", seed, duration))
+    if "error" in row:
+        raise RuntimeError(f"{row['key']}: {row['error']}")
+    return row
 
 
 def cell(rows: list[dict[str, Any]]) -> str:
