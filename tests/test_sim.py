@@ -116,6 +116,17 @@ def test_a_collision_is_counted_once_per_contact() -> None:
     assert sim.collisions == 2
 
 
+def drive_for(things: dict[str, object], y: float, v: float, steps: int) -> tuple[int, float]:
+    """Collisions and the nearest clearance of a robot started at (0, ``y``) facing +x, driven at ``v``."""
+    sim = Simulator(world.parse({"start": {"x": 0, "y": y}, **things}))
+    sim.command(v, 0.0)
+    nearest = math.inf
+    for _ in range(steps):
+        sim.step()
+        nearest = min(nearest, sim.clearance())
+    return sim.collisions, nearest
+
+
 @pytest.mark.parametrize(
     "things, drive",
     [
@@ -133,13 +144,8 @@ def test_a_collision_is_counted_once_per_contact() -> None:
 def test_bodies_in_contact_touch_and_do_not_sink_into_each_other(things: dict[str, object], drive: float) -> None:
     """pymunk's default collision slop lets shapes overlap by 0.1 m, half the robot's radius: a robot
     driven into a wall, or one a cart parked on, sat up to 12 cm inside it, and could not turn."""
-    sim = Simulator(world.parse({"start": {"x": 0, "y": 0}, **things}))
-    sim.command(drive, 0.0)
-    deepest = math.inf
-    for _ in range(800):
-        sim.step()
-        deepest = min(deepest, sim.clearance())
-    assert sim.collisions == 1
+    collisions, deepest = drive_for(things, 0.0, drive, 800)
+    assert collisions == 1
     assert -0.01 < deepest < 0.0
 
 
@@ -153,21 +159,10 @@ def test_bodies_in_contact_touch_and_do_not_sink_into_each_other(things: dict[st
 def test_the_body_meets_what_the_sonars_see(things: dict[str, object]) -> None:
     """A robot driving past a wall's end or a crate 3 cm off what the sonars see of it does not touch
     it (the bodies once had a 5 cm skin the sonars did not see: round caps, crates larger all round)."""
-
-    def drive_past(y: float) -> tuple[int, float]:
-        """Collisions and the nearest clearance, driving along x from (0, ``y``)."""
-        sim = Simulator(world.parse({"start": {"x": 0, "y": y}, **things}))
-        sim.command(0.4, 0.0)
-        nearest = math.inf
-        for _ in range(600):
-            sim.step()
-            nearest = min(nearest, sim.clearance())
-        return sim.collisions, nearest
-
-    collisions, nearest = drive_past(0.23)
+    collisions, nearest = drive_for(things, 0.23, 0.4, 600)
     assert collisions == 0
     assert 0.02 < nearest < 0.04
-    assert drive_past(0.19)[0] == 1  # 1 cm into it: a collision
+    assert drive_for(things, 0.19, 0.4, 600)[0] == 1  # 1 cm into it: a collision
 
 
 def test_moving_obstacles_follow_their_path() -> None:
