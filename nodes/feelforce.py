@@ -30,6 +30,10 @@ metre: the pair pushes square to their line, to the side with more room, felt wh
 ``pincer_lookahead`` seconds from now; the side is kept while the pincer lasts. One of the two may be
 keeping up with a robot fleeing from it, which no beam sees closing: behind a robot on the move a
 still thing falls back as fast as it drives, so one that does not is coming too.
+
+Besides the force, it says which part of it is things coming (``coming``: what the lookahead and a
+pincer's push added; nothing while all is still), so that AVOID can tell walls beside the robot's way,
+which only need steering round, from something coming down it, which must be fled.
 """
 
 from __future__ import annotations
@@ -56,7 +60,7 @@ class Judged(NamedTuple):
 
 class Feelforce(Module):
     inputs = {"sonar": Sonar, "odometry": Odometry}
-    outputs = {"force": Force}
+    outputs = {"coming": Force, "force": Force}
 
     @dataclass
     class Params:
@@ -182,21 +186,21 @@ class Feelforce(Module):
         odo = ports.get("odometry", Odometry)
         judged = self.judge(ring, odo, now) if self.p.lookahead > 0 else Judged([0.0] * n, [0.0] * n, False)
         closing = [max(c, k) for c, k in zip(judged.coming, judged.following, strict=True)]
-        fx = fy = 0.0
+        fx = fy = cx = cy = 0.0  # the force, and the part of it that is things coming
         for i, d in enumerate(ring.ranges):
             if d >= ring.max_range:
                 continue  # no echo: nothing there
-            d -= closing[i] * self.p.lookahead
             a = ring.bearing(i)
-            f = self.p.gain / max(d, self.p.floor) ** 2
-            fx -= f * math.cos(a)
-            fy -= f * math.sin(a)
+            f = self.p.gain / max(d - closing[i] * self.p.lookahead, self.p.floor) ** 2
+            more = f - self.p.gain / max(d, self.p.floor) ** 2
+            fx, fy = fx - f * math.cos(a), fy - f * math.sin(a)
+            cx, cy = cx - more * math.cos(a), cy - more * math.sin(a)
         self.state = "approached" if any(closing) else "feeling"
         push = self.pincer_push(ring, judged, odo, now)
         if push is not None:
-            fx, fy = fx + push[0], fy + push[1]
+            fx, fy, cx, cy = fx + push[0], fy + push[1], cx + push[0], cy + push[1]
             self.state = "pinched"
-        return {"force": Force(fx, fy)}
+        return {"coming": Force(cx, cy), "force": Force(fx, fy)}
 
     def pincer_push(self, ring: Sonar, judged: Judged, odo: Odometry | None, now: float) -> tuple[float, float] | None:
         """The push square to the line of two things closing from opposite sides, or None.
