@@ -19,6 +19,15 @@ And it flees as soon as such a force arrives, not at the attraction's next messa
 control, RUNAWAY is silenced, and a goal that updates twice a second would leave the robot standing
 for half a second with something coming at it. It flees as RUNAWAY does: along the force, or the
 nearest clear way when that one is blocked.
+
+Unless the force is all of still things beside an open way: ``coming``, from FEELFORCE, says nothing
+is coming, and a heading between the goal's and the one the force makes of it is clear for ``open``.
+At a 1.2 m corridor's mouth the walls either side, 0.4 m off, sum to about the threshold, pointing
+out, and the robot fled from every corridor that narrow. There they only steer it, as the paper's
+AVOID does — as much of their force as leaves the heading open (all, half, a quarter or none: off
+the corridor's axis the whole force turns the robot onto a jamb); boxed in, every heading is shut and
+it flees as before. The wall-hugger's AVOID is given ``coming``; the wanderer's is not (with it, it
+fled less and was hit more), and without it AVOID flees as it always did.
 """
 
 from __future__ import annotations
@@ -27,11 +36,11 @@ import math
 from dataclasses import dataclass
 
 from ..bus.messages import Force, Heading, Odometry, Sonar
-from .module import Module, Outputs, Ports, clear_way
+from .module import Module, Outputs, Ports, clear_way, way_clear
 
 
 class Avoid(Module):
-    inputs = {"force": Force, "attract": Force, "sonar": Sonar, "odometry": Odometry}
+    inputs = {"force": Force, "coming": Force, "attract": Force, "sonar": Sonar, "odometry": Odometry}
     outputs = {"heading": Heading}
 
     @dataclass
@@ -45,6 +54,7 @@ class Avoid(Module):
         widest: float = 120.0  # the farthest it turns off the force for a clear way [degrees]
         hold: float = 3.0  # an attraction is held for its leg this long at most [s]
         resteer: float = 0.5  # and the heading perturbed afresh this often while held [s]
+        open: float = 0.8  # a heading is open when the sonars facing it see nothing nearer [m]; 0: off
 
     def reset(self) -> None:
         super().reset()
@@ -58,6 +68,21 @@ class Avoid(Module):
         left = self.held[1] - (odo.s - self.held[2])
         return (self.held[0] - odo.theta, left) if left >= 0.1 else None
 
+    def beside(self, force: Force, coming: Force | None, ring: Sonar | None, goal: tuple[float, float]) -> float | None:
+        """How much of the force may steer the robot, when it is all of still things beside its way
+        rather than in it (the walls of a corridor, at its mouth and along it); None when it is not.
+        So it is when nothing is coming (FEELFORCE says so; without its word, who knows) and a heading
+        between the goal's and the one the force makes of it is open: the sonars facing it see
+        nothing within ``open``. The most of the force that leaves an open heading steers; boxed in,
+        every heading is shut, and the robot flees as before."""
+        if coming is None or ring is None or self.p.open <= 0 or coming.x != 0.0 or coming.y != 0.0:
+            return None
+        for share in (1.0, 0.5, 0.25, 0.0):
+            k = share * self.p.repulsion
+            if way_clear(ring, math.atan2(goal[1] + k * force.y, goal[0] + k * force.x), self.p.open):
+                return share
+        return None
+
     def step(self, ports: Ports, now: float) -> Outputs:
         att = ports.get("attract", Force)
         odo = ports.get("odometry", Odometry)
@@ -65,11 +90,21 @@ class Avoid(Module):
         fresh = ports.fresh("attract", Force, now, self.p.stale) is not None
         held = self.holding(odo, now)
         in_control = fresh or held is not None  # RUNAWAY is silenced
-        danger = force is not None and math.hypot(force.x, force.y) > self.p.danger
-        if force is not None and danger and (ports.new("attract") or (ports.new("force") and in_control)):
+        ring = ports.get("sonar", Sonar)
+        goal = (att.x, att.y) if fresh and att is not None else None
+        if goal is None and held is not None:
+            goal = (held[1] * math.cos(held[0]), held[1] * math.sin(held[0]))
+        coming = ports.fresh("coming", Force, now, self.p.stale)
+        share = None if force is None or goal is None else self.beside(force, coming, ring, goal)
+        if force is not None and share is not None:
+            force = Force(share * force.x, share * force.y)  # beside the way: they only steer
+        elif (
+            force is not None
+            and math.hypot(force.x, force.y) > self.p.danger
+            and (ports.new("attract") or (ports.new("force") and in_control))
+        ):
             self.state = "fleeing"
-            angle = math.atan2(force.y, force.x)
-            way = clear_way(ports.get("sonar", Sonar), angle, self.p.clearance, math.radians(self.p.widest))
+            way = clear_way(ring, math.atan2(force.y, force.x), self.p.clearance, math.radians(self.p.widest))
             return {"heading": Heading(way, self.p.flee)}
         if att is not None and ports.new("attract"):
             x, y = att.x, att.y

@@ -240,6 +240,22 @@ def test_a_floor_plan_unlike_the_generators_hexagons(system: str) -> None:
         assert set(r["rooms_visited"]) == {"a", "b"}, r["key"]
 
 
+@pytest.mark.timeout(300)
+def test_the_wall_hugger_goes_down_a_corridor_1_2_m_wide() -> None:
+    """zigzag's corridor is 1.2 m wide (the generator's narrowest) with two 45° bends. At its mouth the
+    walls 0.4 m either side summed to RUNAWAY's threshold, pointing out, and the wall-hugger fled back
+    from it in every run; AVOID now lets still walls beside an open way only steer it (seeds 1-3, as
+    benchmarks/probes.py runs them)."""
+    from subsume import robustness
+
+    runs = [robustness.run_job(robustness.Job("doors", "zigzag", "probe", seed, 600.0)) for seed in (1, 2, 3)]
+    for r in runs:
+        assert "error" not in r, r.get("error")
+        assert r["collisions"] == 0 and r["longest_stall_s"] <= 60.0, (r["key"], r["collisions_by_kind"])
+        assert "corridor" in r["rooms_visited"], r["key"]
+    assert sum("b" in r["rooms_visited"] for r in runs) >= 2, "seldom through to the far room"
+
+
 def test_wall_robot_degrades_kill_doors_then_wall() -> None:
     """Kill level 2 (DOOR, SEEK, ...): plain wall following resumes. Kill WALL: level 0 keeps it safe."""
     s = wiring.load("doors")

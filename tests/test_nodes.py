@@ -24,7 +24,7 @@ from subsume.bus.messages import (
 )
 from subsume.errors import ConfigError, PortError
 from subsume.nodes import load_node
-from subsume.nodes.module import NIL, Module, Ports, wrap_angle
+from subsume.nodes.module import NIL, Module, Ports, way_clear, wrap_angle
 
 A0 = math.radians(15)
 
@@ -85,6 +85,14 @@ def test_runaway_caught_between_a_wall_ahead_and_something_behind_runs_the_neare
     # boxed in on every side within the widest turn: along the force after all (nothing better)
     s.step(0.4, sonar=ring(default=0.3))
     assert s.step(0.5, force=Force(2.0, 0.0))["heading"].angle == pytest.approx(0.0)  # type: ignore[attr-defined]
+
+
+def test_a_way_is_judged_by_the_pair_of_sonars_either_side_of_it() -> None:
+    """The pair COLLIDE would watch facing that way: for 179° the sonars at 165° and 195°, not 135°."""
+    assert way_clear(ring(s4=0.3), math.radians(179), 0.6)  # 135°: not in the way
+    assert not way_clear(ring(s6=0.3), math.radians(179), 0.6)  # 195°: in it
+    assert not way_clear(ring(s4=0.3), math.radians(164), 0.6) and way_clear(ring(s4=0.3), math.radians(166), 0.6)
+    assert way_clear(ring(s5=0.3), math.radians(-179), 0.6) is False  # the same way, the other side of ±180°
 
 
 def test_collide_halts_while_something_is_in_front_then_releases() -> None:
@@ -452,6 +460,51 @@ def test_avoid_in_control_flees_on_the_force_without_waiting_for_the_goal() -> N
     assert isinstance(out["heading"], Heading) and out["heading"].angle == pytest.approx(math.pi / 2)
     assert s.step(0.3, force=Force(0.0, 0.5)) == {}  # a harmless force waits for the goal
     assert s.step(1.5, force=Force(0.0, 1.5)) == {}  # the goal is stale: AVOID is not in control, RUNAWAY is
+
+
+def test_avoid_lets_still_walls_beside_an_open_way_steer_it_not_send_it_back() -> None:
+    """At a corridor's mouth the walls either side sum to a force past RUNAWAY's threshold, pointing out
+    of it: fled, the robot never went in. Still things beside a way that is open only steer it, as
+    much of their force as leaves the heading open; what is coming, or every way shut, is fled as
+    before; and without FEELFORCE's word on what is coming, AVOID cannot tell, and flees."""
+    walls = ring(s2=0.45, s3=0.45, s8=0.45, s9=0.45, s1=0.6, s10=0.6, s0=1.0, s11=1.0)
+    force, goal, nothing = Force(-1.2, -0.4), Force(2.0, 0.0), Force(0.0, 0.0)
+
+    def heading(**inputs: Message) -> Heading:
+        s = Script(load_node("avoid")(danger=1.2, open=0.5))
+        out = s.step(0, force=force, attract=goal, **inputs)["heading"]
+        assert isinstance(out, Heading)
+        return out
+
+    steered = heading(coming=nothing, sonar=walls)
+    assert steered.angle == pytest.approx(math.atan2(-0.4, 0.8)) and steered.distance == 2.0  # on, a little aside
+    fled = heading(coming=Force(-0.3, 0.0), sonar=walls)
+    assert fled.distance == 0.5 and abs(fled.angle) > math.pi / 2, "something coming is fled"
+    assert heading(sonar=walls).distance == 0.5, "without FEELFORCE's word, the whole force is danger"
+    # the way the whole force would steer it is shut (a jamb 0.4 m off, 45° right): half the force steers
+    jamb = ring(s2=0.45, s3=0.45, s8=0.45, s9=0.45, s1=0.6, s10=0.4, s0=1.0, s11=1.0)
+    assert heading(coming=nothing, sonar=jamb).angle == pytest.approx(math.atan2(-0.2, 1.4))
+    shut = ring(s2=0.45, s3=0.45, s8=0.45, s9=0.45, s1=0.6, s10=0.4, s0=0.4, s11=0.4)
+    assert heading(coming=nothing, sonar=shut).distance == 0.5, "every way it could steer is shut"
+
+
+def test_feelforce_says_which_part_of_its_force_is_things_coming() -> None:
+    """``coming`` is what the lookahead (and a pincer's push) added: nothing, when all is still."""
+    ff = Script(load_node("feelforce")())
+    for k in range(12):
+        t = k * 0.05
+        out = ff.step(t, sonar=ring(s0=1.5 - 0.3 * t, s3=0.5), odometry=odo())  # one closing at 0.3 m/s
+    still = 0.1 / 0.5**2 * -math.cos(math.radians(105)), 0.1 / 0.5**2 * -math.sin(math.radians(105))
+    where = 0.1 / (1.5 - 0.3 * 0.55) ** 2
+    force, coming = out["force"], out["coming"]
+    assert isinstance(force, Force) and isinstance(coming, Force)
+    assert coming.x < 0 and abs(coming.y) < abs(coming.x), "the echo ahead, felt nearer than it is"
+    assert force.x - coming.x == pytest.approx(still[0] - where * math.cos(A0))
+    assert force.y - coming.y == pytest.approx(still[1] - where * math.sin(A0))
+    ff = Script(load_node("feelforce")())
+    for k in range(12):
+        out = ff.step(k * 0.05, sonar=ring(s0=1.5, s3=0.5), odometry=odo())
+    assert out["coming"] == Force(0.0, 0.0) and out["force"] != Force(0.0, 0.0)
 
 
 def test_integrate_latched_on_a_goal_ignores_another_until_reset() -> None:
