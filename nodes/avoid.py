@@ -62,11 +62,11 @@ class Avoid(Module):
         self.steered = -math.inf
 
     def holding(self, odo: Odometry | None, now: float) -> tuple[float, float] | None:
-        """The held attraction in the robot frame now (angle, what is left of its leg), or None."""
+        """The held attraction in the robot frame now, as long as what is left of its leg, or None."""
         if self.held is None or odo is None or now - self.held[3] > self.p.hold:
             return None
-        left = self.held[1] - (odo.s - self.held[2])
-        return (self.held[0] - odo.theta, left) if left >= 0.1 else None
+        left, angle = self.held[1] - (odo.s - self.held[2]), self.held[0] - odo.theta
+        return (left * math.cos(angle), left * math.sin(angle)) if left >= 0.1 else None
 
     def beside(self, force: Force, coming: Force | None, ring: Sonar | None, goal: tuple[float, float]) -> float | None:
         """How much of the force may steer the robot, when it is all of still things beside its way
@@ -91,9 +91,7 @@ class Avoid(Module):
         held = self.holding(odo, now)
         in_control = fresh or held is not None  # RUNAWAY is silenced
         ring = ports.get("sonar", Sonar)
-        goal = (att.x, att.y) if fresh and att is not None else None
-        if goal is None and held is not None:
-            goal = (held[1] * math.cos(held[0]), held[1] * math.sin(held[0]))
+        goal = (att.x, att.y) if fresh and att is not None else held
         coming = ports.fresh("coming", Force, now, self.p.stale)
         share = None if force is None or goal is None else self.beside(force, coming, ring, goal)
         if force is not None and share is not None:
@@ -111,7 +109,7 @@ class Avoid(Module):
             if odo is not None:
                 self.held = (odo.theta + math.atan2(y, x), min(self.p.distance, math.hypot(x, y)), odo.s, now)
         elif held is not None and ports.new("force") and now - self.steered >= self.p.resteer:
-            x, y = held[1] * math.cos(held[0]), held[1] * math.sin(held[0])
+            x, y = held
         else:
             return {}
         self.steered = now
