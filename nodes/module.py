@@ -207,7 +207,10 @@ def clear_way(ring: Sonar | None, angle: float, clearance: float, widest: float)
 
 def way_clear(ring: Sonar, angle: float, clearance: float) -> bool:
     """Whether the pair of sonars either side of ``angle`` (robot frame), the pair COLLIDE watches
-    once the robot faces that way, sees nothing nearer than ``clearance``."""
+    once the robot faces that way, sees nothing nearer than ``clearance``. A ring of fewer than two
+    sonars has no pair: no way is clear."""
     ranges, n = ring.ranges, len(ring.ranges)
+    if n < 2:
+        return False
     k = math.floor((angle - ring.angle0) / (2 * math.pi / n))  # the pair is sonars k and k+1
     return min(ranges[k % n], ranges[(k + 1) % n]) >= clearance

@@ -93,6 +93,7 @@ def test_a_way_is_judged_by_the_pair_of_sonars_either_side_of_it() -> None:
     assert not way_clear(ring(s6=0.3), math.radians(179), 0.6)  # 195°: in it
     assert not way_clear(ring(s4=0.3), math.radians(164), 0.6) and way_clear(ring(s4=0.3), math.radians(166), 0.6)
     assert way_clear(ring(s5=0.3), math.radians(-179), 0.6) is False  # the same way, the other side of ±180°
+    assert not way_clear(Sonar((), 6.0, A0), 0.0, 0.6), "a malformed frame with no sonars: no way is clear"
 
 
 def test_collide_halts_while_something_is_in_front_then_releases() -> None:
