@@ -6,6 +6,7 @@ command (the modules cannot tell: they see the same keys as with a real base).
 
 from __future__ import annotations
 
+from ..errors import ConfigError
 from ..sim.readings import Readings
 from ..sim.simulator import RobotSpec, Simulator
 from ..sim.world import World
@@ -49,10 +50,12 @@ def sim_base(world: World, *, seed: int = 0, noise: bool = True) -> SimBase:
     if noise:
         rnd = random.Random(seed)
         x, y, th = world.start
-        world = dataclasses.replace(
-            world, start=(x + rnd.uniform(-0.1, 0.1), y + rnd.uniform(-0.1, 0.1), th + rnd.uniform(-0.1, 0.1))
-        )
-        base = SimBase(world, seed=seed, robot=RobotSpec(slip=0.02))
+        dx, dy, dth = rnd.uniform(-0.1, 0.1), rnd.uniform(-0.1, 0.1), rnd.uniform(-0.1, 0.1)
+        spec = RobotSpec(slip=0.02)
+        try:
+            base = SimBase(dataclasses.replace(world, start=(x + dx, y + dy, th + dth)), seed=seed, robot=spec)
+        except ConfigError:  # jittered into something: the start as written (which, if wrong, says so)
+            base = SimBase(dataclasses.replace(world, start=(x, y, th + dth)), seed=seed, robot=spec)
         base.sim.ring = SonarRing(noise=0.02)
         return base
     return SimBase(world, seed=seed)

@@ -19,6 +19,7 @@ from dataclasses import dataclass, field
 import numpy as np
 import pymunk
 
+from ..errors import ConfigError
 from . import sonar
 from .readings import Readings
 from .world import World, edges
@@ -33,6 +34,10 @@ STANDING = 0.1  # [m/s] slower than this over FLEE_WINDOW, the robot stood (the 
 REJOIN = 0.1  # [s] a contact that begins this soon after the last ended is that one (a corner's shove)
 COLLISION_SLOP = 0.002  # [m] the overlap pymunk lets be (its default, 0.1, is half the robot's radius)
 WALL_THICKNESS = 0.1  # [m]
+
+
+def _xy(p: tuple[float, float]) -> str:
+    return f"({p[0]:g}, {p[1]:g})"
 
 
 def outline(world: World) -> np.ndarray:
@@ -87,19 +92,24 @@ class Simulator:
         self.space.gravity = (0.0, 0.0)
         self.space.collision_slop = COLLISION_SLOP
         self._static = outline(world)
-        for solid in world.solids(WALL_THICKNESS):  # the body meets exactly what the sonars see
-            shape = pymunk.Poly(self.space.static_body, solid)
+        names = [f"the wall from {_xy(a)} to {_xy(b)}" for a, b in world.walls]
+        names += [f"box[{i}]" for i in range(len(world.boxes))]
+        entries: dict[pymunk.Shape, str] = {}
+        for solid, name in zip(world.solids(WALL_THICKNESS), names, strict=True):
+            shape = pymunk.Poly(self.space.static_body, solid)  # the body meets exactly what the sonars see
             shape.collision_type = WALL_T
             shape.friction = 0.3
             self.space.add(shape)
+            entries[shape] = name
         self._movers: list[tuple[pymunk.Body, pymunk.Poly]] = []
-        for m in world.movers:
+        for i, m in enumerate(world.movers):
             body = pymunk.Body(body_type=pymunk.Body.KINEMATIC)
             body.position = m.path[0]
             poly = pymunk.Poly.create_box(body, m.size)
             poly.collision_type = MOVER_T
             self.space.add(body, poly)
             self._movers.append((body, poly))
+            entries[poly] = f"mover[{i}] (where it waits until its start)"
         x, y, th = world.start
         mass = 10.0
         self.body = pymunk.Body(mass, pymunk.moment_for_circle(mass, 0, self.spec.radius))
@@ -109,6 +119,7 @@ class Simulator:
         self.shape.collision_type = ROBOT_T
         self.shape.friction = 0.3
         self.space.add(self.body, self.shape)
+        self._check_start(entries)
         self.contacts = 0
         self._parted = -math.inf  # when the last contact ended
         self.collisions = 0
@@ -122,6 +133,19 @@ class Simulator:
         self._odo = [x, y, th, 0.0]
         self._last_wheels = (0.0, 0.0)
         self.track = Track()
+
+    def _check_start(self, entries: dict[pymunk.Shape, str]) -> None:
+        """A start the robot's disc cannot stand on is a wrong world file, not a collision at t = 0."""
+        self.space.reindex_shapes_for_body(self.body)
+        hit = [entries[q.shape] for q in self.space.shape_query(self.shape) if q.shape in entries]
+        if hit:
+            x, y, _ = self.world.start
+            raise ConfigError(
+                f"the robot (a disc of radius {self.spec.radius:g} m) at {_xy((x, y))} overlaps "
+                f"{', '.join(hit)}: move the start or what it overlaps",
+                file=self.world.file or None,
+                entry="start",
+            )
 
     # -- collisions -----------------------------------------------------------------------------
 

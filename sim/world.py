@@ -19,6 +19,8 @@ A world is a TOML file (metres, radians; x right, y up)::
     path = [[5, 5], [5, 2]]
     speed = 0.6
     start = 5.0
+    loop = false                      # true: back to the first point and round again
+    kind = "cart"                     # kind, style: labels for the reader (the generator's)
 
     [[room]]                          # a named polygon, for "rooms visited"
     name = "large"
@@ -214,14 +216,27 @@ def _tables(data: dict[str, Any], key: str, f: str) -> list[dict[str, Any]]:
     return v
 
 
-def parse(data: dict[str, Any], f: str = "<world>") -> World:
-    known = {"name", "description", "start", "wall", "box", "mover", "room", "door"}
-    for k in data:
+def _keys(t: dict[str, Any], known: set[str], f: str, entry: str) -> None:
+    """Every key of ``t`` is one the entry has: a misspelt optional key (``angel``, ``looping``)
+    would otherwise be ignored and the world run without it."""
+    for k in t:
         if k not in known:
-            raise ConfigError(f"unknown key {k!r}; expected one of {sorted(known)}", file=f, entry=k)
+            where = f"{entry}.{k}" if entry else k
+            raise ConfigError(f"unknown key {k!r}; expected one of {sorted(known)}", file=f, entry=where)
+
+
+def _bool(v: Any, f: str, entry: str) -> bool:
+    if not isinstance(v, bool):
+        raise ConfigError(f"expected true or false, got {v!r}", file=f, entry=entry)
+    return v
+
+
+def parse(data: dict[str, Any], f: str = "<world>") -> World:
+    _keys(data, {"name", "description", "start", "wall", "box", "mover", "room", "door"}, f, "")
     start = data.get("start", {})
     if not isinstance(start, dict):
         raise ConfigError("start must be a table {x, y, theta}", file=f, entry="start")
+    _keys(start, {"x", "y", "theta"}, f, "start")
     w = World(
         name=str(data.get("name", Path(f).stem)),
         description=str(data.get("description", "")),
@@ -233,9 +248,11 @@ def parse(data: dict[str, Any], f: str = "<world>") -> World:
         file=f,
     )
     for i, t in enumerate(_tables(data, "wall", f)):
+        _keys(t, {"points"}, f, f"wall[{i}]")
         pts = _points(t.get("points"), f, f"wall[{i}].points", 2)
         w.walls += [(a, b) for a, b in itertools.pairwise(pts) if a != b]
     for i, t in enumerate(_tables(data, "box", f)):
+        _keys(t, {"center", "size", "angle"}, f, f"box[{i}]")
         size = _point(t.get("size"), f, f"box[{i}].size")
         if min(size) <= 0:
             raise ConfigError("sizes must be > 0", file=f, entry=f"box[{i}].size")
@@ -248,6 +265,7 @@ def parse(data: dict[str, Any], f: str = "<world>") -> World:
         )
     for i, t in enumerate(_tables(data, "mover", f)):
         e = f"mover[{i}]"
+        _keys(t, {"size", "path", "speed", "start", "loop", "kind", "style"}, f, e)  # kind, style: labels
         size = _point(t.get("size"), f, f"{e}.size")
         if min(size) <= 0:
             raise ConfigError("sizes must be > 0", file=f, entry=f"{e}.size")
@@ -257,17 +275,22 @@ def parse(data: dict[str, Any], f: str = "<world>") -> World:
                 _points(t.get("path"), f, f"{e}.path", 1),
                 _num(t.get("speed"), f, f"{e}.speed", positive=True),
                 _num(t.get("start", 0.0), f, f"{e}.start", lo=0.0),
-                bool(t.get("loop", False)),
+                _bool(t.get("loop", False), f, f"{e}.loop"),
             )
         )
     for i, t in enumerate(_tables(data, "room", f)):
+        _keys(t, {"name", "polygon"}, f, f"room[{i}]")
         name = t.get("name")
         if not isinstance(name, str) or not name:
             raise ConfigError("a room needs a name", file=f, entry=f"room[{i}].name")
         w.rooms.append(Room(name, _points(t.get("polygon"), f, f"room[{i}].polygon", 3)))
     for i, t in enumerate(_tables(data, "door", f)):
+        _keys(t, {"name", "points"}, f, f"door[{i}]")
         pts = _points(t.get("points"), f, f"door[{i}].points", 2)
-        w.doors.append(Door(str(t.get("name", f"door{i}")), pts[0], pts[1]))
+        name = t.get("name", f"door{i}")
+        if not isinstance(name, str) or not name:
+            raise ConfigError(f"a door's name is a string, got {name!r}", file=f, entry=f"door[{i}].name")
+        w.doors.append(Door(name, pts[0], pts[1]))
     if not w.walls:
         raise ConfigError("a world needs at least one [[wall]]", file=f, entry="wall")
     return w

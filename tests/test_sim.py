@@ -10,6 +10,7 @@ import numpy as np
 import pytest
 
 from subsume.errors import ConfigError
+from subsume.hardware.simbase import sim_base
 from subsume.sim import sonar, world
 from subsume.sim.simulator import RobotSpec, Simulator
 
@@ -196,6 +197,13 @@ def test_shipped_worlds_load(name: str) -> None:
         ('start = { x = "here" }\n[[wall]]\npoints = [[0, 0], [1, 1]]', "start.x"),
         ("", "wall"),
         ("[[wall\n", ""),
+        ("[[wall]]\npoints = [[0, 0], [1, 1]]\n[[box]]\ncenter = [1, 1]\nsize = [1, 1]\nangel = 0.3", "box[0].angel"),
+        ("start = { x = 1, y = 1, heading = 0 }\n[[wall]]\npoints = [[0, 0], [1, 1]]", "start.heading"),
+        (
+            "[[wall]]\npoints = [[0, 0], [1, 1]]\n[[mover]]\nsize = [1, 1]\npath = [[0, 0]]\nspeed = 1\nloop = 'no'",
+            "mover[0].loop",
+        ),
+        ("[[wall]]\npoints = [[0, 0], [1, 1]]\n[[door]]\nname = 3\npoints = [[0, 0], [1, 1]]", "door[0].name"),
     ],
 )
 def test_bad_world_files_name_file_and_entry(tmp_path: Path, text: str, entry: str) -> None:
@@ -204,6 +212,37 @@ def test_bad_world_files_name_file_and_entry(tmp_path: Path, text: str, entry: s
     with pytest.raises(ConfigError) as err:
         world.load(str(p))
     assert str(p) in str(err.value) and entry in str(err.value)
+
+
+@pytest.mark.parametrize(
+    ("thing", "named"),
+    [
+        ("[[wall]]\npoints = [[0, 0.85], [5, 0.85]]", "the wall from (0, 0.85) to (5, 0.85)"),
+        ("[[box]]\ncenter = [1.3, 1]\nsize = [0.3, 0.3]\nangle = 0.5", "box[0]"),
+        ("[[mover]]\nsize = [0.3, 0.3]\npath = [[1, 1.3], [4, 1.3]]\nspeed = 0.3\nstart = 5.0", "mover[0]"),
+    ],
+)
+def test_a_start_the_robot_cannot_stand_on_is_a_config_error(tmp_path: Path, thing: str, named: str) -> None:
+    """Not a collision at t = 0 counted against the robot: the file is wrong, and says where."""
+    p = tmp_path / "w.toml"
+    p.write_text(
+        f"start = {{ x = 1, y = 1 }}\n[[wall]]\npoints = [[-1, -1], [6, -1], [6, 6], [-1, 6], [-1, -1]]\n{thing}"
+    )
+    w = world.load(str(p))
+    for make in (lambda: Simulator(w), lambda: sim_base(w, seed=3)):
+        with pytest.raises(ConfigError) as err:
+            make()
+        assert str(p) in str(err.value) and "start" in str(err.value) and named in str(err.value)
+
+
+def test_a_start_jittered_into_a_wall_runs_from_the_start_as_written(tmp_path: Path) -> None:
+    """The noise moves the start by up to 10 cm: a start 2 cm clear of a wall must still run."""
+    p = tmp_path / "w.toml"
+    p.write_text("start = { x = 1, y = 0.27 }\n[[wall]]\npoints = [[-1, 0], [6, 0], [6, 6], [-1, 6], [-1, 0]]")
+    w = world.load(str(p))
+    starts = {sim_base(w, seed=s).sim.pose[:2] for s in range(20)}
+    assert (1.0, 0.27) in {(round(x, 6), round(y, 6)) for x, y in starts}, "some seed jitters it into the wall"
+    assert len(starts) > 1, "the others are jittered"
 
 
 def test_unknown_world() -> None:

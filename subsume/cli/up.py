@@ -388,8 +388,10 @@ def run_sim(
     """Start everything, run for ``opts.duration`` sim seconds, stop everything, score the run."""
     from ..sim import plot as simplot
     from ..sim import score, world
+    from ..sim.simulator import Simulator
 
-    w = world.load(opts.world)  # fail on a bad world before starting anything
+    w = world.load(opts.world)  # fail on a bad world before starting anything,
+    Simulator(w)  # a start the robot cannot stand on too
     tmpdir = None
     if not opts.track:
         tmpdir = tempfile.mkdtemp(prefix="subsume-")
