@@ -18,7 +18,8 @@ Report fields:
 - ``path_length_m``: ground-truth distance travelled;
 - ``rooms_visited``: rooms (named polygons of the world) the robot's centre entered, in order of visit;
 - ``door_passages``: how many times the robot's centre crossed a named door segment, and which;
-- ``coverage``: fraction of the rooms' floor (0.25 m cells) that came within 0.5 m of the robot's centre;
+- ``coverage``: fraction of the rooms' floor (0.25 m cells) that came within 0.5 m of the robot's centre
+  (in a world that names no rooms: of the floor the robot's centre can reach from the start);
 - ``sim_time_s``, ``wall_time_s``, ``speed``: how long the run took, in both clocks, and the speed asked;
 - ``commands_clamped``, ``commands_rejected``, ``watchdog_stops``: the adapter's safety counters (a
   watchdog stop is a motor input that fell silent while it still commanded motion: a module died or
@@ -36,7 +37,7 @@ from typing import Any
 import numpy as np
 
 from . import escape
-from .simulator import COLLISION_KINDS, MOVER_INTO_STILL, STANDING, STATIC, RobotSpec
+from .simulator import COLLISION_KINDS, MOVER_INTO_STILL, STANDING, STATIC, RobotSpec, outline
 from .world import World
 
 ESCAPE_LEAD, ESCAPE_AFTER = 1.0, 1.0  # [s] a way out is searched from this long before a hit, to this long after
@@ -49,14 +50,28 @@ def _crosses(p: tuple[float, float], q: tuple[float, float], a: tuple[float, flo
     return (orient(a, b, p) > 0) != (orient(a, b, q) > 0) and (orient(p, q, a) > 0) != (orient(p, q, b) > 0)
 
 
-def coverage(world: World, xs: np.ndarray, ys: np.ndarray, cell: float = 0.25, reach: float = 0.5) -> float:
-    if not world.rooms or len(xs) == 0:
-        return 0.0
+def floor(world: World, cell: float = 0.25) -> np.ndarray:
+    """The floor a run's coverage is of, as ``cell`` grid points (n, 2): the rooms' floor; in a world
+    that names no rooms, the floor the robot's centre can reach from the start (a world of one's own
+    often names none, and a coverage of 0 there says nothing)."""
     x0, y0, x1, y1 = world.bounds()
     gx, gy = np.meshgrid(np.arange(x0 + cell / 2, x1, cell), np.arange(y0 + cell / 2, y1, cell))
     pts = np.column_stack([gx.ravel(), gy.ravel()])
-    inside = np.array([world.room_at((float(x), float(y))) is not None for x, y in pts])
-    pts = pts[inside]
+    if world.rooms:
+        inside = np.array([world.room_at((float(x), float(y))) is not None for x, y in pts])
+    else:
+        from .gen import Floor  # the generator's grid of clearances, and its flood fill
+
+        grid = Floor(outline(world), world)
+        reached = grid.reachable(world.start[:2], RobotSpec().radius)
+        inside = np.array([bool(reached[grid.cell((float(x), float(y)))]) for x, y in pts], dtype=bool)
+    return pts[inside] if len(pts) else pts
+
+
+def coverage(world: World, xs: np.ndarray, ys: np.ndarray, cell: float = 0.25, reach: float = 0.5) -> float:
+    if len(xs) == 0:
+        return 0.0
+    pts = floor(world, cell)
     if len(pts) == 0:
         return 0.0
     seen = np.zeros(len(pts), dtype=bool)

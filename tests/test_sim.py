@@ -248,3 +248,21 @@ def test_a_start_jittered_into_a_wall_runs_from_the_start_as_written(tmp_path: P
 def test_unknown_world() -> None:
     with pytest.raises(ConfigError, match="shipped worlds"):
         world.load("atlantis")
+
+
+def test_a_world_that_names_no_rooms_is_covered_over_the_floor_the_robot_can_reach() -> None:
+    """Two 4 x 4 m rooms with no door between them, and a crate: only the start's room is floor."""
+    from subsume.sim import score
+
+    w = world.parse(
+        {
+            "start": {"x": 1.0, "y": 1.0},
+            "wall": [{"points": [[0, 0], [8, 0], [8, 4], [0, 4], [0, 0]]}, {"points": [[4, 0], [4, 4]]}],
+            "box": [{"center": [2.5, 2.5], "size": [1.0, 1.0]}],
+        }
+    )
+    pts = score.floor(w)
+    assert len(pts) and (pts[:, 0] < 4).all(), "the sealed room is not the robot's floor"
+    assert not ((abs(pts[:, 0] - 2.5) < 0.4) & (abs(pts[:, 1] - 2.5) < 0.4)).any(), "nor is the crate"
+    xs, ys = np.linspace(0.5, 3.5, 50), np.full(50, 0.6)  # one pass along the bottom of the room
+    assert 0.1 < score.coverage(w, xs, ys) < 0.5
