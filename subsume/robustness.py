@@ -68,6 +68,25 @@ def make_worlds(out: Path, count: int, seed: int, kinds: Iterable[str]) -> list[
     return made
 
 
+def own_worlds(names: Iterable[str], seeds: int) -> list[tuple[str, str, int]]:
+    """World files (or shipped names) of one's own, each run with seeds 1 to ``seeds``: checked as
+    ``sim run`` checks them, so a bad one fails before anything runs."""
+    from .sim.simulator import Simulator
+
+    made: list[tuple[str, str, int]] = []
+    stems: dict[str, str] = {}
+    for name in names:
+        w = worlds.load(name)
+        Simulator(w)  # a start the robot cannot stand on
+        stem = Path(w.file).stem
+        if stems.setdefault(stem, w.file) != w.file:
+            raise ConfigError(
+                f"two worlds named {stem!r} ({stems[stem]} and {w.file}): runs are kept by name", entry=name
+            )
+        made += [(w.file, "own", s) for s in range(1, seeds + 1)]
+    return made
+
+
 def run_lockstep(job: Job, record: str | None = None, noise: bool = True) -> tuple[dict[str, Any], dict[str, Any]]:
     """One run in the lock-step executor, scored; with ``record``, recorded into that MCAP file as
     the processes' bus would carry it (``record.LockstepRecorder``)."""

@@ -289,6 +289,31 @@ def test_a_small_robustness_bench_has_no_static_collision_and_no_long_stall(proc
     assert r.returncode == 0 and (tmp_path / "runs.jsonl").read_text() == before, "resumed: nothing ran twice"
 
 
+def test_a_bench_of_ones_own_worlds_runs_each_with_every_seed_and_refuses_a_bad_one(
+    procs: Procs, tmp_path: Path
+) -> None:
+    """`--world` twice, `--seeds 2`: four runs of each system, named by the world; a world whose start
+    is in a crate exits 2 naming it, before anything runs."""
+    room = tmp_path / "room.toml"
+    room.write_text("start = { x = 1, y = 1 }\n[[wall]]\npoints = [[0, 0], [4, 0], [4, 3], [0, 3], [0, 0]]\n")
+    out = tmp_path / "out"
+    r = procs.run(
+        "sim", "bench", "--lockstep", "--systems", "wander", "-w", str(room), "-w", "hexagons",
+        "--seeds", "2", "--duration", "20", "-o", str(out), timeout=300,
+    )  # fmt: skip
+    assert r.returncode == 0, r.stdout + r.stderr
+    rows = json.loads((out / "runs.json").read_text())
+    assert sorted((Path(row["world"]).stem, row["seed"]) for row in rows) == [
+        ("hexagons", 1), ("hexagons", 2), ("room", 1), ("room", 2),
+    ]  # fmt: skip
+    assert all(row["kind"] == "own" and row["coverage"] > 0 for row in rows), "no rooms named: the reachable floor"
+    crate = tmp_path / "crate.toml"
+    crate.write_text(room.read_text() + "[[box]]\ncenter = [1.2, 1]\nsize = [0.5, 0.5]\n")
+    r = procs.run("sim", "bench", "--lockstep", "-w", str(crate), "-o", str(tmp_path / "bad"), timeout=60)
+    assert r.returncode == 2 and str(crate) in r.stderr and "box[0]" in r.stderr, r.stderr
+    assert not (tmp_path / "bad" / "runs.jsonl").exists()
+
+
 def test_a_process_bench_told_to_stop_takes_its_run_down_and_keeps_nothing_half_done(
     procs: Procs, tmp_path: Path
 ) -> None:

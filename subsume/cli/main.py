@@ -215,6 +215,13 @@ def sim_bench(
     n_worlds: Annotated[int, typer.Option("--worlds", help="How many generated worlds.")] = 100,
     seed: Annotated[int, typer.Option("--seed", help="Seed of the first world.")] = 1,
     kinds: Annotated[str, typer.Option("--kinds", help="World kinds, in turn.")] = "rooms,clutter,corridors,mixed",
+    own: Annotated[
+        list[str] | None,
+        typer.Option(
+            "--world", "-w", help="A world file (or shipped name) of your own, instead of generated ones; repeatable."
+        ),
+    ] = None,
+    seeds: Annotated[int, typer.Option("--seeds", help="With --world: runs of each, seeds 1 to N.")] = 3,
     duration: Annotated[float, typer.Option("--duration", "-d", help="Sim seconds per run.")] = 600.0,
     lockstep: Annotated[
         bool, typer.Option("--lockstep/--processes", help="One process, no latency; or every module a process.")
@@ -234,8 +241,9 @@ def sim_bench(
         bool, typer.Option("--check", help="Exit 1 unless 0 static collisions and no stall over 60 s.")
     ] = False,
 ) -> None:
-    """Run control systems in generated worlds nobody tuned them to: collisions by kind, stalls,
-    rooms reached, coverage; a table, a summary and a contact sheet of the worst runs."""
+    """Run control systems in generated worlds nobody tuned them to (or in your own, --world):
+    collisions by kind, stalls, rooms reached, coverage; a table, a summary and a contact sheet of
+    the worst runs."""
     import os
     from pathlib import Path
 
@@ -249,8 +257,8 @@ def sim_bench(
     for k in kind_list:
         if k not in gen.KINDS:
             raise typer.BadParameter(f"unknown kind {k!r}; expected {', '.join(gen.KINDS)}", param_hint="--kinds")
-    if n_worlds < 1 or not duration > 0:
-        raise typer.BadParameter("--worlds and --duration must be > 0")
+    if n_worlds < 1 or not duration > 0 or seeds < 1:
+        raise typer.BadParameter("--worlds, --seeds and --duration must be > 0")
     if not 0 <= latency <= 1:
         raise typer.BadParameter(f"--latency must be within 0-1 s, not {latency:g}")
     if sample < 0:
@@ -261,7 +269,7 @@ def sim_bench(
     workers = jobs or ((os.cpu_count() or 1) if lockstep else 1)
     root = Path(out)
     root.mkdir(parents=True, exist_ok=True)
-    made = robustness.make_worlds(root, n_worlds, seed, kind_list)
+    made = robustness.own_worlds(own, seeds) if own else robustness.make_worlds(root, n_worlds, seed, kind_list)
     todo = [
         robustness.Job(s, path, kind, wseed + 1000 * sample, duration, mode, speed, latency)
         for path, kind, wseed in made
