@@ -312,6 +312,11 @@ def test_a_bench_of_ones_own_worlds_runs_each_with_every_seed_and_refuses_a_bad_
     r = procs.run("sim", "bench", "--lockstep", "-w", str(crate), "-o", str(tmp_path / "bad"), timeout=60)
     assert r.returncode == 2 and str(crate) in r.stderr and "box[0]" in r.stderr, r.stderr
     assert not (tmp_path / "bad" / "runs.jsonl").exists()
+    for mode in (["--lockstep"], []):  # `sim run` too, with processes before starting any
+        r = procs.run(
+            "sim", "run", *mode, "-w", str(crate), "-d", "5", "--report", str(tmp_path / "r.json"), timeout=60
+        )
+        assert r.returncode == 2 and f"{crate}: start:" in r.stderr, r.stderr
 
 
 def test_a_process_bench_told_to_stop_takes_its_run_down_and_keeps_nothing_half_done(
