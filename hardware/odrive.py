@@ -38,6 +38,7 @@ log = logging.getLogger("subsume.odrive")
 HEARTBEAT, ESTOP, SET_AXIS_STATE, GET_ENCODER_ESTIMATES = 0x01, 0x02, 0x07, 0x09
 SET_CONTROLLER_MODE, SET_INPUT_VEL, SET_LIMITS, REBOOT, CLEAR_ERRORS = 0x0B, 0x0D, 0x0F, 0x16, 0x18
 AXIS_IDLE, AXIS_CLOSED_LOOP = 1, 8
+CLOSE_WAIT = 0.5  # [s] how long close() waits for the axes' heartbeats to say idle (they beat every 0.1 s)
 VELOCITY_CONTROL = 2
 INPUT_MODES = {"passthrough": 1, "vel_ramp": 2}
 AXIS_STATES = {0: "undefined", 1: "idle", 2: "startup", 3: "full calibration", 4: "motor calibration",
@@ -302,12 +303,34 @@ class ODriveBase(MotorBase):
     def _close(self) -> None:
         if self.bus is None:
             return
+        sent = time.monotonic()
         for a in self.axes:
             self._send(set_input_vel(a.node, 0.0))
             self._send(set_axis_state(a.node, AXIS_IDLE))
+        self._await_idle(sent, CLOSE_WAIT)
         if self.bus is not None:
             self.bus.shutdown()
             self.bus = None
+
+    def _await_idle(self, sent: float, timeout: float) -> None:
+        """Read the bus until every axis's heartbeat since ``sent`` says idle, for at most ``timeout``
+        seconds: then the last commands are known to have arrived. Shut down at once and a link such as
+        socketcand's TCP one can lose them: a socket closed with frames still unread resets the
+        connection, and what it had not yet delivered goes with it."""
+        deadline = sent + timeout
+        while self.bus is not None:
+            now = time.monotonic()
+            if all(a.heartbeat_at > sent and a.state == AXIS_IDLE for a in self.axes):
+                return
+            if now >= deadline:
+                log.warning("odrive: closing without every axis confirming idle within %g s", timeout)
+                return
+            try:
+                msg = self.bus.recv(min(0.05, deadline - now))
+            except (can.CanError, OSError):
+                return
+            if msg is not None:
+                self._frame(msg, time.monotonic())
 
     @classmethod
     def from_config(cls, cfg: Mapping[str, Any], source: str) -> ODriveBase:

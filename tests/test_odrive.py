@@ -11,7 +11,7 @@ from pathlib import Path
 
 import cantools
 import pytest
-from conftest import pump, until
+from conftest import pump
 
 from subsume.errors import ConfigError
 from subsume.hardware import odrive as cs
@@ -163,8 +163,8 @@ def test_garbage_frames_are_counted_and_ignored(emu: ODriveEmulator, base: ODriv
 
 def test_close_zeroes_and_idles_both_axes(emu: ODriveEmulator, base: ODriveBase) -> None:
     assert pump(base, lambda: emu.snapshot()[4].input_vel > 0, v=0.2)
-    base.close()
-    assert until(lambda: all(a.state == cs.AXIS_IDLE for a in emu.snapshot().values()))  # across the hub
+    base.close()  # returns once the axes' heartbeats say idle: the last frames arrived across the hub
+    assert all(a.state == cs.AXIS_IDLE for a in emu.snapshot().values())
     assert all(a.state == cs.AXIS_IDLE and a.input_vel == 0 for a in emu.snapshot().values())
     last = emu.snapshot()[4].received[-2:]
     assert last == [
