@@ -37,6 +37,7 @@ from typing import Any
 import numpy as np
 
 from . import escape
+from .gen import Floor
 from .simulator import COLLISION_KINDS, MOVER_INTO_STILL, STANDING, STATIC, RobotSpec, outline
 from .world import World
 
@@ -60,9 +61,7 @@ def floor(world: World, cell: float = 0.25) -> np.ndarray:
     if world.rooms:
         inside = np.array([world.room_at((float(x), float(y))) is not None for x, y in pts])
     else:
-        from .gen import Floor  # the generator's grid of clearances, and its flood fill
-
-        grid = Floor(outline(world), world)
+        grid = Floor(outline(world), world)  # the generator's grid of clearances, and its flood fill
         reached = grid.reachable(world.start[:2], RobotSpec().radius)
         inside = np.array([bool(reached[grid.cell((float(x), float(y)))]) for x, y in pts], dtype=bool)
     return pts[inside] if len(pts) else pts

@@ -23,6 +23,7 @@ from ..errors import ConfigError
 from . import sonar
 from .readings import Readings
 from .world import World, edges
+from .world import load as load_file
 
 ROBOT_T, WALL_T, MOVER_T = 1, 2, 3
 # collision kinds: into a wall or furniture; into a mover; hit by a mover while getting away (at
@@ -38,6 +39,14 @@ WALL_THICKNESS = 0.1  # [m]
 
 def _xy(p: tuple[float, float]) -> str:
     return f"({p[0]:g}, {p[1]:g})"
+
+
+def load_world(name: str) -> World:
+    """A world file (or shipped name), loaded and checked as a run needs it, before anything starts:
+    errors name the file and the entry, a start the robot's disc cannot stand on among them."""
+    w = load_file(name)
+    Simulator(w)  # its start check
+    return w
 
 
 def outline(world: World) -> np.ndarray:

@@ -71,13 +71,12 @@ def make_worlds(out: Path, count: int, seed: int, kinds: Iterable[str]) -> list[
 def own_worlds(names: Iterable[str], seeds: int) -> list[tuple[str, str, int]]:
     """World files (or shipped names) of one's own, each run with seeds 1 to ``seeds``: checked as
     ``sim run`` checks them, so a bad one fails before anything runs."""
-    from .sim.simulator import Simulator
+    from .sim.simulator import load_world
 
     made: list[tuple[str, str, int]] = []
     stems: dict[str, str] = {}
     for name in names:
-        w = worlds.load(name)
-        Simulator(w)  # a start the robot cannot stand on
+        w = load_world(name)
         stem = Path(w.file).stem
         if stems.setdefault(stem, w.file) != w.file:
             raise ConfigError(

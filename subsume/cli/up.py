@@ -387,11 +387,10 @@ def run_sim(
 ) -> dict[str, object]:
     """Start everything, run for ``opts.duration`` sim seconds, stop everything, score the run."""
     from ..sim import plot as simplot
-    from ..sim import score, world
-    from ..sim.simulator import Simulator
+    from ..sim import score
+    from ..sim.simulator import load_world
 
-    w = world.load(opts.world)  # fail on a bad world before starting anything,
-    Simulator(w)  # a start the robot cannot stand on too
+    w = load_world(opts.world)  # fail on a bad world before starting anything
     tmpdir = None
     if not opts.track:
         tmpdir = tempfile.mkdtemp(prefix="subsume-")
