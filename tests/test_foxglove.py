@@ -54,13 +54,18 @@ def test_a_foxglove_client_sees_the_sonar_as_a_laser_scan_and_the_modules_states
             )
         )
         got: dict[str, list[bytes]] = {"/sonar": [], "/modules": []}
-        while len(got["/sonar"]) < 5 or not got["/modules"]:
-            op, data = ws.recv_data()
+        level0 = {"feelforce", "runaway", "collide", "turn", "forward"}
+
+        def states() -> dict[str, str]:
+            return json.loads(got["/modules"][-1])["states"] if got["/modules"] else {}
+
+        # the first /modules message may precede every module's first status (the robot's came first)
+        while len(got["/sonar"]) < 5 or not set(states()) & level0:
+            op, data = ws.recv_data()  # times out (20 s) if the modules' states never come
             if op == websocket.ABNF.OPCODE_BINARY and data[0] == 1:  # messageData: sub id, time, payload
                 sub, _t = struct.unpack_from("<IQ", data, 1)
                 got[subs[sub]].append(data[13:])
-        states = json.loads(got["/modules"][-1])["states"]
-        assert set(states) & {"feelforce", "runaway", "collide", "turn", "forward"}, states
+        assert set(states()) & level0, states()
         assert all(len(p) > 12 for p in got["/sonar"])  # a scan of 12 ranges, encoded
     finally:
         ws.close()
