@@ -26,8 +26,13 @@ At a 1.2 m corridor's mouth the walls either side, 0.4 m off, sum to about the t
 out, and the robot fled from every corridor that narrow. There they only steer it, as the paper's
 AVOID does — as much of their force as leaves the heading open (all, half, a quarter or none: off
 the corridor's axis the whole force turns the robot onto a jamb); boxed in, every heading is shut and
-it flees as before. The wall-hugger's AVOID is given ``coming``; the wanderer's is not (with it, it
-fled less and was hit more), and without it AVOID flees as it always did.
+it flees as before. Nor is a way open that the robot's body would not clear: an echo nearer than
+``near`` (one that alone is about RUNAWAY's threshold) must lie beside the way, taken where in its
+sonar's cone it would be nearest it. Reversing towards a goal behind, with the pair of sonars
+either side of the tail seeing a metre, the wall-hugger scraped along a wall 0.15 m off its
+quarter into a collision, the force of it only steering.
+The wall-hugger's AVOID is given ``coming``; the wanderer's is not (with it, it fled less and was hit
+more), and without it AVOID flees as it always did.
 """
 
 from __future__ import annotations
@@ -36,7 +41,7 @@ import math
 from dataclasses import dataclass
 
 from ..bus.messages import Force, Heading, Odometry, Sonar
-from .module import Module, Outputs, Ports, clear_way, way_clear
+from .module import Module, Outputs, Ports, clear_way, way_clear, wrap_angle
 
 
 class Avoid(Module):
@@ -55,6 +60,8 @@ class Avoid(Module):
         hold: float = 3.0  # an attraction is held for its leg this long at most [s]
         resteer: float = 0.5  # and the heading perturbed afresh this often while held [s]
         open: float = 0.8  # a heading is open when the sonars facing it see nothing nearer [m]; 0: off
+        near: float = 0.3  # and an echo nearer than this [m] must be cleared by the robot's body on it
+        radius: float = 0.2  # the robot's, from its centre to the sonars [m]
 
     def reset(self) -> None:
         super().reset()
@@ -79,9 +86,20 @@ class Avoid(Module):
             return None
         for share in (1.0, 0.5, 0.25, 0.0):
             k = share * self.p.repulsion
-            if way_clear(ring, math.atan2(goal[1] + k * force.y, goal[0] + k * force.x), self.p.open):
+            a = math.atan2(goal[1] + k * force.y, goal[0] + k * force.x)
+            if way_clear(ring, a, self.p.open) and self.passes(ring, a):
                 return share
         return None
+
+    def passes(self, ring: Sonar, angle: float) -> bool:
+        """Whether a robot driving along ``angle`` clears every echo nearer than ``near``, each taken
+        where in its sonar's cone it would be nearest the way."""
+        half = math.pi / len(ring.ranges)
+        for i, d in enumerate(ring.ranges):
+            off = abs(wrap_angle(ring.bearing(i) - angle)) - half
+            if d < self.p.near and off < math.pi / 2 and (d + self.p.radius) * math.sin(max(off, 0.0)) < self.p.radius:
+                return False
+        return True
 
     def step(self, ports: Ports, now: float) -> Outputs:
         att = ports.get("attract", Force)

@@ -489,6 +489,22 @@ def test_avoid_lets_still_walls_beside_an_open_way_steer_it_not_send_it_back() -
     assert heading(coming=nothing, sonar=shut).distance == 0.5, "every way it could steer is shut"
 
 
+def test_avoid_flees_a_wall_its_body_would_not_clear_though_the_way_is_open() -> None:
+    """Reversing towards a goal behind, the pair of sonars either side of the tail sees a metre and
+    more, but a wall 0.15 m off the rear quarter (135°) is in the way of the robot's body: its force
+    is fled, not only steered by (a bench run scraped along it into a collision). As near, abeam
+    (75-105°), it is beside the way: the goal steers."""
+    force, goal, nothing = Force(4.24, -6.99), Force(-1.0, 0.04), Force(0.0, 0.0)
+    quarter = Sonar((1.34, 1.79, 0.43, 0.15, 0.15, 1.67, 0.96, 0.58, 0.56, 0.54, 0.76, 1.34), 6.0, A0)
+    h = Script(load_node("avoid")()).step(0, force=force, coming=nothing, attract=goal, sonar=quarter)["heading"]
+    assert isinstance(h, Heading) and h.distance == 0.5 and abs(h.angle) < math.pi / 2, "fled, away from it"
+    abeam = Sonar((1.34, 1.79, 0.15, 0.15, 0.43, 1.67, 0.96, 0.58, 0.56, 0.54, 0.76, 1.34), 6.0, A0)
+    h = Script(load_node("avoid")()).step(0, force=force, coming=nothing, attract=goal, sonar=abeam)["heading"]
+    assert isinstance(h, Heading) and h.distance == pytest.approx(1.0, abs=0.01) and abs(h.angle) > 3.0, (
+        "on, to the goal"
+    )
+
+
 def test_feelforce_says_which_part_of_its_force_is_things_coming() -> None:
     """``coming`` is what the lookahead (and a pincer's push) added: nothing, when all is still."""
     ff = Script(load_node("feelforce")())
