@@ -164,7 +164,6 @@ def test_garbage_frames_are_counted_and_ignored(emu: ODriveEmulator, base: ODriv
 def test_close_zeroes_and_idles_both_axes(emu: ODriveEmulator, base: ODriveBase) -> None:
     assert pump(base, lambda: emu.snapshot()[4].input_vel > 0, v=0.2)
     base.close()  # returns once the axes' heartbeats say idle: the last frames arrived across the hub
-    assert all(a.state == cs.AXIS_IDLE for a in emu.snapshot().values())
     assert all(a.state == cs.AXIS_IDLE and a.input_vel == 0 for a in emu.snapshot().values())
     last = emu.snapshot()[4].received[-2:]
     assert last == [
