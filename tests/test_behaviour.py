@@ -321,9 +321,6 @@ def test_sim_run_with_every_module_a_process_recorded(procs: Procs, tmp_path: Pa
     info = procs.run("info", str(run))
     head = info.stdout.split("\n", 1)[0]
     assert info.returncode == 0 and "cut short" not in head, f"{head}\nthe recorder said:\n{said}"
-    # level 2 is in it: FREESPACE speaks on the sonar frames (PATHPLAN only once INTEGRATE has a goal, which a
-    # minute at 2x did not always bring: CI saw a run without one)
-    assert "out/freespace/freeway" in info.stdout, info.stdout
     # each module's runner journaled its steps: every one, run alone on what it had, says what it said
     r = procs.run("replay", str(run), "--into", "turn")
     assert r.returncode == 0 and "as its journal says" in r.stdout and "exactly" in r.stdout, r.stdout
@@ -338,7 +335,8 @@ def test_sim_run_with_every_module_a_process_recorded(procs: Procs, tmp_path: Pa
             assert rep.journaled and rep.same and rep.missing == 0, (module, rep)
             if sum(rep.matched.values()) > 0:
                 spoke.add(module)
-    # the ones that act all the time had outputs to compare (COLLIDE, GIVE-UP ... may have had none)
+    # the ones that act all the time had outputs to compare (COLLIDE, GIVE-UP ... may have had none, and
+    # PATHPLAN speaks only once INTEGRATE has a goal, which a minute at 2x did not always bring)
     assert {"feelforce", "turn", "forward", "wander", "avoid", "freespace", "status"} <= spoke, spoke
     r = procs.run("plot", str(run), "-o", str(tmp_path / "run.png"))  # the world from the recording
     assert r.returncode == 0 and "(ground truth)" in r.stdout, r.stdout + r.stderr
