@@ -10,6 +10,10 @@ Movers (carts and people) move back and forth or round a loop, at speeds up to t
 speed, some head-on at the robot's start, some from behind it, some across; their paths keep 1 m of
 floor free on each side, so there is always somewhere to get out of their way.
 
+``crowd`` is a hall of crates with four to six movers, not one to three: not one of the bench's
+default kinds, but where a robot meets movers several times as often, so a change to how it gets
+out of their way can be told from chance in fewer runs (the hits are rare elsewhere).
+
 Nothing here knows the bus. ``subsume sim gen`` writes the TOML that :mod:`sim.world` reads.
 """
 
@@ -28,7 +32,7 @@ import numpy as np
 from ..errors import ConfigError
 from . import world as worlds
 
-KINDS = ("rooms", "clutter", "corridors", "mixed")
+KINDS = ("rooms", "clutter", "corridors", "mixed", "crowd")
 ROBOT_RADIUS = 0.2
 TOP_SPEED = 0.35  # FORWARD's v_max: no mover is faster than the robot can drive
 DOOR_WIDTH = (0.9, 1.5)
@@ -531,7 +535,7 @@ def generate(seed: int, kind: str = "mixed") -> dict[str, Any]:
     for attempt in range(100):
         rng = random.Random(f"{kind}:{seed}:{attempt}")
         plan = Plan()
-        layout = kind if kind != "mixed" else rng.choice(["rooms", "corridors"])
+        layout = {"mixed": rng.choice(["rooms", "corridors"]), "crowd": "clutter"}.get(kind, kind)
         if layout == "rooms":
             _rooms(plan, rng)
         elif layout == "corridors":
@@ -543,6 +547,7 @@ def generate(seed: int, kind: str = "mixed") -> dict[str, Any]:
             "clutter": (rng.randint(4, 12), rng.randint(0, 4), rng.randint(1, 3)),
             "corridors": (rng.randint(0, 2), rng.randint(0, 1), rng.randint(0, 1)),
             "mixed": (rng.randint(2, 8), rng.randint(0, 3), rng.randint(1, 3)),
+            "crowd": (rng.randint(4, 10), rng.randint(0, 3), rng.randint(4, 6)),
         }[kind]
         # movers first, on the bare floor plan; then furniture, clear of the start and of their lanes
         w = worlds.parse(plan.data("", ""), "<generated>")

@@ -30,6 +30,8 @@ def test_generated_worlds_are_valid_and_repeatable(kind: str) -> None:
         assert gen.generate(seed, kind) == data, "the same seed gives the same world"
     if kind in ("clutter", "mixed"):
         assert any(world.parse(gen.generate(s, kind)).movers for s in range(6)), "movers come"
+    if kind == "crowd":
+        assert all(len(world.parse(gen.generate(s, kind)).movers) >= 4 for s in range(6)), "a crowd comes"
 
 
 def test_a_world_written_as_toml_keeps_any_description() -> None:

@@ -186,7 +186,7 @@ def _run_lockstep(
 @errors
 def sim_gen(
     seed: Annotated[int, typer.Option("--seed", help="The same seed gives the same world.")] = 0,
-    kind: Annotated[str, typer.Option("--kind", help="rooms, clutter, corridors or mixed.")] = "mixed",
+    kind: Annotated[str, typer.Option("--kind", help="rooms, clutter, corridors, mixed or crowd.")] = "mixed",
     out: Annotated[str, typer.Option("--out", "-o", help="Write the world file here (TOML).")] = "world.toml",
     plot: Annotated[str | None, typer.Option("--plot", help="Also draw it here (PNG).")] = None,
 ) -> None:
