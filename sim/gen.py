@@ -535,20 +535,23 @@ def generate(seed: int, kind: str = "mixed") -> dict[str, Any]:
     for attempt in range(100):
         rng = random.Random(f"{kind}:{seed}:{attempt}")
         plan = Plan()
-        layout = {"mixed": rng.choice(["rooms", "corridors"]), "crowd": "clutter"}.get(kind, kind)
+        # the draw only for mixed: the other kinds' worlds stay the ones every sweep so far has measured
+        layout = rng.choice(["rooms", "corridors"]) if kind == "mixed" else {"crowd": "clutter"}.get(kind, kind)
         if layout == "rooms":
             _rooms(plan, rng)
         elif layout == "corridors":
             _corridors(plan, rng)
         else:
             _clutter(plan, rng)
-        crates, pillars, movers = {
+        counts = {  # every entry draws, for every kind: a new kind is drawn after, or the old worlds change
             "rooms": (rng.randint(0, 3), rng.randint(0, 1), rng.randint(0, 1)),
             "clutter": (rng.randint(4, 12), rng.randint(0, 4), rng.randint(1, 3)),
             "corridors": (rng.randint(0, 2), rng.randint(0, 1), rng.randint(0, 1)),
             "mixed": (rng.randint(2, 8), rng.randint(0, 3), rng.randint(1, 3)),
-            "crowd": (rng.randint(4, 10), rng.randint(0, 3), rng.randint(4, 6)),
-        }[kind]
+        }
+        crates, pillars, movers = (
+            counts[kind] if kind in counts else (rng.randint(4, 10), rng.randint(0, 3), rng.randint(4, 6))
+        )
         # movers first, on the bare floor plan; then furniture, clear of the start and of their lanes
         w = worlds.parse(plan.data("", ""), "<generated>")
         floor = Floor(_outline(w), w)

@@ -3,6 +3,7 @@ repeatable and scored by who hit what."""
 
 from __future__ import annotations
 
+import hashlib
 import json
 import math
 import tomllib
@@ -32,6 +33,16 @@ def test_generated_worlds_are_valid_and_repeatable(kind: str) -> None:
         assert any(world.parse(gen.generate(s, kind)).movers for s in range(6)), "movers come"
     if kind == "crowd":
         assert all(len(world.parse(gen.generate(s, kind)).movers) >= 4 for s in range(6)), "a crowd comes"
+
+
+def test_the_four_sweep_kinds_draw_the_worlds_every_sweep_has_measured() -> None:
+    """The README's sweep numbers are for these worlds: a change to the generator that redraws them
+    (a new kind's counts drawn among the old ones once did) would leave every figure unreproducible."""
+    h = hashlib.sha256()
+    for kind in ("rooms", "clutter", "corridors", "mixed"):
+        for seed in (1, 2, 3):
+            h.update(gen.to_toml(gen.generate(seed, kind)).encode())
+    assert h.hexdigest()[:16] == "27507f5a06178b20"
 
 
 def test_a_world_written_as_toml_keeps_any_description() -> None:
