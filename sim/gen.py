@@ -11,8 +11,8 @@ speed, some head-on at the robot's start, some from behind it, some across; thei
 floor free on each side, so there is always somewhere to get out of their way.
 
 ``crowd`` is a hall of crates with four to six movers, not one to three: not one of the bench's
-default kinds, but where a robot meets movers several times as often, so a change to how it gets
-out of their way can be told from chance in fewer runs (the hits are rare elsewhere).
+default kinds, but where the robots are hit about 20 times as often per sim-minute, so a change to
+how they get out of movers' way can be told from chance in fewer runs (docs/robustness.md).
 
 Nothing here knows the bus. ``subsume sim gen`` writes the TOML that :mod:`sim.world` reads.
 """
@@ -32,7 +32,8 @@ import numpy as np
 from ..errors import ConfigError
 from . import world as worlds
 
-KINDS = ("rooms", "clutter", "corridors", "mixed", "crowd")
+SWEEP_KINDS = ("rooms", "clutter", "corridors", "mixed")  # the bench's default kinds, in turn
+KINDS = (*SWEEP_KINDS, "crowd")
 ROBOT_RADIUS = 0.2
 TOP_SPEED = 0.35  # FORWARD's v_max: no mover is faster than the robot can drive
 DOOR_WIDTH = (0.9, 1.5)

@@ -39,7 +39,7 @@ def test_the_four_sweep_kinds_draw_the_worlds_every_sweep_has_measured() -> None
     """The README's sweep numbers are for these worlds: a change to the generator that redraws them
     (a new kind's counts drawn among the old ones once did) would leave every figure unreproducible."""
     h = hashlib.sha256()
-    for kind in ("rooms", "clutter", "corridors", "mixed"):
+    for kind in gen.SWEEP_KINDS:
         for seed in (1, 2, 3):
             h.update(gen.to_toml(gen.generate(seed, kind)).encode())
     assert h.hexdigest()[:16] == "27507f5a06178b20"
