@@ -574,6 +574,31 @@ def generate(seed: int, kind: str = "mixed") -> dict[str, Any]:
     raise ConfigError(f"no valid world after 100 attempts for seed {seed}", entry="--seed")
 
 
+def turned(data: dict[str, Any], angle: float, mirror: bool = False) -> dict[str, Any]:
+    """The same world turned by ``angle`` about the origin (and first mirrored left for right, when
+    ``mirror``): the generator's walls all run along x and y, and a floor plan of one's own need not;
+    a wall-hugger that keeps to one hand meets every corner of a mirrored world the other way round.
+    A robot that depends on neither does as well in the turned world (movers keep their outlines
+    square to the axes: the simulator never turns one)."""
+    c, s, m = math.cos(angle), math.sin(angle), -1.0 if mirror else 1.0
+
+    def pt(p: list[float]) -> list[float]:
+        x, y = m * p[0], p[1]
+        return [round(c * x - s * y, 4), round(s * x + c * y, 4)]
+
+    how = f"Turned by {angle:.3f} rad" + (", mirrored." if mirror else ".")
+    out = {**data, "name": f"{data['name']}-turned", "description": f"{data['description']} {how}"}
+    x, y = pt([data["start"]["x"], data["start"]["y"]])
+    th = data["start"].get("theta", 0.0)
+    out["start"] = {"x": x, "y": y, "theta": (math.pi - th if mirror else th) + angle}
+    for table, key in (("wall", "points"), ("mover", "path"), ("room", "polygon"), ("door", "points")):
+        out[table] = [{**item, key: [pt(p) for p in item[key]]} for item in data.get(table, [])]
+    out["box"] = [
+        {**b, "center": pt(b["center"]), "angle": m * b.get("angle", 0.0) + angle} for b in data.get("box", [])
+    ]
+    return out
+
+
 def check(w: worlds.World) -> list[str]:
     """What makes a world unfair to a robot: a start pose that is not free, a room it cannot reach."""
     floor = Floor(_outline(w), w)

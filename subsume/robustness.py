@@ -17,6 +17,7 @@ import json
 import math
 import multiprocessing
 import os
+import random
 import signal
 import subprocess
 import sys
@@ -53,17 +54,24 @@ class Job:
         return f"{key}:latency={self.latency:g}" if self.latency else key
 
 
-def make_worlds(out: Path, count: int, seed: int, kinds: Iterable[str]) -> list[tuple[str, str, int]]:
-    """Generate ``count`` worlds into ``out/worlds`` (kinds in turn), or keep the ones already there."""
+def make_worlds(
+    out: Path, count: int, seed: int, kinds: Iterable[str], turned: bool = False
+) -> list[tuple[str, str, int]]:
+    """Generate ``count`` worlds into ``out/worlds`` (kinds in turn), or keep the ones already there.
+    ``turned``: each turned by an angle drawn from its seed, and every other (odd seeds) mirrored, so a
+    sweep tells whether the robots depend on walls running along x and y, or on which hand a corner is."""
     kinds = list(kinds)
     d = out / "worlds"
     d.mkdir(parents=True, exist_ok=True)
     made = []
     for i in range(count):
         kind, s = kinds[i % len(kinds)], seed + i
-        path = d / f"gen-{kind}-{s}.toml"
+        path = d / f"gen-{kind}-{s}{'-turned' if turned else ''}.toml"
         if not path.is_file():
-            path.write_text(gen.to_toml(gen.generate(s, kind)))
+            data = gen.generate(s, kind)
+            if turned:
+                data = gen.turned(data, random.Random(f"turn:{s}").uniform(0.0, 2 * math.pi), mirror=s % 2 == 1)
+            path.write_text(gen.to_toml(data))
         made.append((str(path), kind, s))
     return made
 

@@ -45,6 +45,34 @@ def test_the_four_sweep_kinds_draw_the_worlds_every_sweep_has_measured() -> None
     assert h.hexdigest()[:16] == "27507f5a06178b20"
 
 
+@pytest.mark.parametrize("mirror", [False, True])
+def test_a_turned_world_is_the_same_world_to_the_robot(mirror: bool) -> None:
+    """Turned (and mirrored) the robot's sonars read the same ranges at the start (mirrored: the ring
+    read the other way round), and the world is as valid: a sweep of turned worlds tests the robots,
+    not a different floor plan."""
+    for kind, seed in (("rooms", 2), ("corridors", 5), ("crowd", 1)):
+        data = gen.generate(seed, kind)
+        turned = world.parse(tomllib.loads(gen.to_toml(gen.turned(data, 2.2, mirror))))
+        assert gen.check(turned) == [] and turned.name.endswith("-turned")
+        assert all(abs(a[0] - b[0]) > 0.01 and abs(a[1] - b[1]) > 0.01 for a, b in turned.walls), "no wall on an axis"
+        still = dict(data, mover=[])  # movers keep their outlines square to the axes: turned, they differ
+        same, other = Simulator(world.parse(still)), Simulator(world.parse(gen.turned(still, 2.2, mirror)))
+        expect, ranges = same.read().sonar or [], other.read().sonar or []
+        assert len(ranges) == 12 and ranges == pytest.approx(expect[::-1] if mirror else expect, abs=2e-3), (kind, seed)
+        assert other.clearance() == pytest.approx(same.clearance(), abs=1e-3)
+
+
+def test_a_turned_bench_draws_each_world_turned_by_its_own_seed(tmp_path: Path) -> None:
+    made = robustness.make_worlds(tmp_path, 4, 1, gen.SWEEP_KINDS, turned=True)
+    assert [Path(p).name for p, _, _ in made] == [
+        f"gen-{k}-{s}-turned.toml" for k, s in zip(gen.SWEEP_KINDS, (1, 2, 3, 4), strict=True)
+    ]
+    descriptions = [world.load(p).description for p, _, _ in made]
+    assert [d.endswith("mirrored.") for d in descriptions] == [True, False, True, False], "odd seeds mirrored"
+    again = robustness.make_worlds(tmp_path / "again", 4, 1, gen.SWEEP_KINDS, turned=True)
+    assert [Path(p).read_text() for p, _, _ in again] == [Path(p).read_text() for p, _, _ in made]
+
+
 def test_a_world_written_as_toml_keeps_any_description() -> None:
     """A description over lines, with quotes, a backslash and a degree sign is read back as written
     (a newline once made the file unreadable)."""
@@ -233,6 +261,9 @@ def test_sim_gen_writes_a_world_sim_run_can_read(procs: Procs, tmp_path: Path) -
     r = procs.run("sim", "gen", "--seed", "7", "--kind", "corridors", "-o", str(out), "--plot", str(tmp_path / "w.png"))
     assert r.returncode == 0, r.stderr
     assert world.load(str(out)).name == "gen-corridors-7" and (tmp_path / "w.png").stat().st_size > 5000
+    r = procs.run("sim", "gen", "--seed", "7", "--kind", "corridors", "--turn", "30", "--mirror", "-o", str(out))
+    assert r.returncode == 0 and "Turned by 0.524 rad, mirrored." in r.stdout, r.stdout + r.stderr
+    assert world.load(str(out)).name == "gen-corridors-7-turned"
     r = procs.run("sim", "gen", "--kind", "maze", "-o", str(out))
     assert r.returncode == 2 and "unknown kind" in r.stderr
 

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import math
 import time
 from pathlib import Path
 from typing import Annotated, Any
@@ -189,15 +190,20 @@ def sim_gen(
     kind: Annotated[str, typer.Option("--kind", help="rooms, clutter, corridors, mixed or crowd.")] = "mixed",
     out: Annotated[str, typer.Option("--out", "-o", help="Write the world file here (TOML).")] = "world.toml",
     plot: Annotated[str | None, typer.Option("--plot", help="Also draw it here (PNG).")] = None,
+    turn: Annotated[float, typer.Option("--turn", help="Turn the whole world by this many degrees.")] = 0.0,
+    mirror: Annotated[bool, typer.Option("--mirror", help="Mirror it left for right (before turning).")] = False,
 ) -> None:
     """Generate a valid floor plan: rooms, doors anywhere along walls, corridors with bends, crates,
-    pillars and movers; every room reachable, the start free."""
+    pillars and movers; every room reachable, the start free. Its walls run along x and y unless
+    turned (--turn)."""
     from pathlib import Path
 
     from ..sim import gen
     from ..sim import world as worlds
 
     data = gen.generate(seed, kind)
+    if turn or mirror:
+        data = gen.turned(data, math.radians(turn), mirror)
     Path(out).write_text(gen.to_toml(data))
     w = worlds.load(out)
     typer.echo(f"{out}: {w.description}")
@@ -240,6 +246,10 @@ def sim_bench(
     check: Annotated[
         bool, typer.Option("--check", help="Exit 1 unless 0 static collisions and no stall over 60 s.")
     ] = False,
+    turned: Annotated[
+        bool,
+        typer.Option("--turned", help="Turn each generated world by an angle drawn from its seed; mirror every other."),
+    ] = False,
 ) -> None:
     """Run control systems in generated worlds nobody tuned them to (or in your own, --world):
     collisions by kind, stalls, rooms reached, coverage; a table, a summary and a contact sheet of
@@ -269,7 +279,7 @@ def sim_bench(
     workers = jobs or ((os.cpu_count() or 1) if lockstep else 1)
     root = Path(out)
     root.mkdir(parents=True, exist_ok=True)
-    made = robustness.own_worlds(own, seeds) if own else robustness.make_worlds(root, n_worlds, seed, kind_list)
+    made = robustness.own_worlds(own, seeds) if own else robustness.make_worlds(root, n_worlds, seed, kind_list, turned)
     todo = [
         robustness.Job(s, path, kind, wseed + 1000 * sample, duration, mode, speed, latency)
         for path, kind, wseed in made
