@@ -329,7 +329,7 @@ class Floor:
         self.clear = _clearance(segs, self.gx.ravel(), self.gy.ravel()).reshape(self.gx.shape)
         self.rooms = {r.name: np.zeros(self.gx.shape, dtype=bool) for r in w.rooms}
         for r in w.rooms:
-            self.rooms[r.name] |= _inside(r.polygon, self.gx, self.gy)
+            self.rooms[r.name] |= inside(r.polygon, self.gx, self.gy)
         self.inside = np.logical_or.reduce(list(self.rooms.values())) if self.rooms else np.ones_like(self.clear > 0)
         self.clear[~self.inside] = 0.0  # outside the building is not floor
 
@@ -616,7 +616,7 @@ def check(w: worlds.World) -> list[str]:
     return problems
 
 
-def _inside(poly: tuple[tuple[float, float], ...], px: np.ndarray, py: np.ndarray) -> np.ndarray:
+def inside(poly: tuple[tuple[float, float], ...], px: np.ndarray, py: np.ndarray) -> np.ndarray:
     """Point-in-polygon for every grid point at once (even-odd rule)."""
     inside = np.zeros(px.shape, dtype=bool)
     for (x1, y1), (x2, y2) in worlds.edges(poly):

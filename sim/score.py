@@ -36,8 +36,7 @@ from typing import Any
 
 import numpy as np
 
-from . import escape
-from .gen import Floor
+from . import escape, gen
 from .simulator import COLLISION_KINDS, MOVER_INTO_STILL, STANDING, STATIC, RobotSpec, outline
 from .world import World
 
@@ -59,26 +58,40 @@ def floor(world: World, cell: float = 0.25) -> np.ndarray:
     gx, gy = np.meshgrid(np.arange(x0 + cell / 2, x1, cell), np.arange(y0 + cell / 2, y1, cell))
     pts = np.column_stack([gx.ravel(), gy.ravel()])
     if world.rooms:
-        inside = np.array([world.room_at((float(x), float(y))) is not None for x, y in pts])
+        inside = np.logical_or.reduce([gen.inside(r.polygon, pts[:, 0], pts[:, 1]) for r in world.rooms])
     else:
-        grid = Floor(outline(world), world)  # the generator's grid of clearances, and its flood fill
+        grid = gen.Floor(outline(world), world)  # the generator's grid of clearances, and its flood fill
         reached = grid.reachable(world.start[:2], RobotSpec().radius)
-        inside = np.array([bool(reached[grid.cell((float(x), float(y)))]) for x, y in pts], dtype=bool)
+        i = np.clip(((pts[:, 1] - grid.y0) / gen.GRID).astype(int), 0, reached.shape[0] - 1)
+        j = np.clip(((pts[:, 0] - grid.x0) / gen.GRID).astype(int), 0, reached.shape[1] - 1)
+        inside = reached[i, j]
     return pts[inside] if len(pts) else pts
 
 
 def coverage(world: World, xs: np.ndarray, ys: np.ndarray, cell: float = 0.25, reach: float = 0.5) -> float:
+    """The fraction of the floor's ``cell`` grid points within ``reach`` of the robot's centre at some
+    time. Each point of the path marks the grid points in a window round it, so the cost grows with
+    the path, not with the path times the floor (a 100 m hall took minutes)."""
     if len(xs) == 0:
         return 0.0
     pts = floor(world, cell)
     if len(pts) == 0:
         return 0.0
-    seen = np.zeros(len(pts), dtype=bool)
+    ox, oy = pts.min(0)  # the floor's points lie on a lattice of ``cell`` from here
+    idx = np.rint((pts - (ox, oy)) / cell).astype(int)
+    seen = np.zeros(idx.max(0) + 1, dtype=bool)
     path = np.column_stack([xs, ys])[:: max(1, len(xs) // 4000)]
-    for chunk in np.array_split(path, max(1, len(path) // 500)):
-        d2 = ((pts[:, None, :] - chunk[None, :, :]) ** 2).sum(-1)
-        seen |= (d2 <= reach * reach).any(1)
-    return float(seen.mean())
+    k = math.ceil(reach / cell) + 1
+    di, dj = np.meshgrid(np.arange(-k, k + 1), np.arange(-k, k + 1))
+    window = np.column_stack([di.ravel(), dj.ravel()])
+    near = np.rint((path - (ox, oy)) / cell).astype(int)
+    for chunk in np.array_split(np.arange(len(path)), max(1, len(path) // 500)):
+        cand = (near[chunk, None, :] + window[None, :, :]).reshape(-1, 2)
+        at = np.repeat(path[chunk], len(window), axis=0)
+        hit = (((cand * cell + (ox, oy)) - at) ** 2).sum(1) <= reach * reach
+        hit &= (cand >= 0).all(1) & (cand < seen.shape).all(1)
+        seen[cand[hit, 0], cand[hit, 1]] = True
+    return float(seen[idx[:, 0], idx[:, 1]].mean())
 
 
 STALL_RADIUS = 0.1  # [m]

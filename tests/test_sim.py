@@ -266,3 +266,24 @@ def test_a_world_that_names_no_rooms_is_covered_over_the_floor_the_robot_can_rea
     assert not ((abs(pts[:, 0] - 2.5) < 0.4) & (abs(pts[:, 1] - 2.5) < 0.4)).any(), "nor is the crate"
     xs, ys = np.linspace(0.5, 3.5, 50), np.full(50, 0.6)  # one pass along the bottom of the room
     assert 0.1 < score.coverage(w, xs, ys) < 0.5
+
+
+def test_coverage_counts_each_floor_point_within_reach_of_the_path_once() -> None:
+    """Coverage marks grid points near each point of the path (not every point against every other,
+    which took minutes in a 100 m hall): the same fraction as checking every floor point against
+    the whole path, for a wandering path that runs off the floor too."""
+    from subsume.sim import score
+
+    w = world.parse(
+        {
+            "start": {"x": 1.0, "y": 1.0},
+            "wall": [{"points": [[0, 0], [7, 0], [7, 5], [0, 5], [0, 0]]}],
+            "room": [{"name": "r", "polygon": [[0, 0], [7, 0], [7, 5], [0, 5]]}],
+        }
+    )
+    rng = np.random.default_rng(3)
+    xs, ys = np.cumsum(rng.normal(0, 0.2, (2, 900)), axis=1) + np.array([[3.5], [2.5]])
+    pts = score.floor(w)
+    near = ((pts[:, None, 0] - xs[None]) ** 2 + (pts[:, None, 1] - ys[None]) ** 2 <= 0.25).any(1)
+    assert 0.05 < near.mean() < 0.95 and (xs.min() < 0 or ys.min() < 0 or xs.max() > 7 or ys.max() > 5)
+    assert score.coverage(w, xs, ys) == near.mean()
