@@ -586,8 +586,9 @@ def turned(data: dict[str, Any], angle: float, mirror: bool = False) -> dict[str
         x, y = m * p[0], p[1]
         return [round(c * x - s * y, 4), round(s * x + c * y, 4)]
 
-    how = f"Turned by {angle:.3f} rad" + (", mirrored." if mirror else ".")
-    out = {**data, "name": f"{data['name']}-turned", "description": f"{data['description']} {how}"}
+    how = [f"turned by {angle:.3f} rad"] * bool(angle) + ["mirrored"] * mirror
+    name = data["name"] + "".join(f"-{h.split()[0]}" for h in how)
+    out = {**data, "name": name, "description": f"{data['description']} {', '.join(how).capitalize()}."}
     x, y = pt([data["start"]["x"], data["start"]["y"]])
     th = data["start"].get("theta", 0.0)
     out["start"] = {"x": x, "y": y, "theta": (math.pi - th if mirror else th) + angle}
@@ -618,13 +619,13 @@ def check(w: worlds.World) -> list[str]:
 
 def inside(poly: tuple[tuple[float, float], ...], px: np.ndarray, py: np.ndarray) -> np.ndarray:
     """Point-in-polygon for every grid point at once (even-odd rule)."""
-    inside = np.zeros(px.shape, dtype=bool)
+    odd = np.zeros(px.shape, dtype=bool)
     for (x1, y1), (x2, y2) in worlds.edges(poly):
         if y1 == y2:
             continue
         crosses = ((y1 > py) != (y2 > py)) & (px < x1 + (py - y1) * (x2 - x1) / (y2 - y1))
-        inside ^= crosses
-    return inside
+        odd ^= crosses
+    return odd
 
 
 def to_toml(data: dict[str, Any]) -> str:

@@ -55,22 +55,24 @@ class Job:
 
 
 def make_worlds(
-    out: Path, count: int, seed: int, kinds: Iterable[str], turned: bool = False
+    out: Path, count: int, seed: int, kinds: Iterable[str], turned: bool = False, mirrored: bool = False
 ) -> list[tuple[str, str, int]]:
     """Generate ``count`` worlds into ``out/worlds`` (kinds in turn), or keep the ones already there.
-    ``turned``: each turned by an angle drawn from its seed, and every other (odd seeds) mirrored, so a
-    sweep tells whether the robots depend on walls running along x and y, or on which hand a corner is."""
+    ``turned``: each turned by an angle drawn from its seed; ``mirrored``: each mirrored left for
+    right. A sweep of either tells whether the robots depend on walls running along x and y, or on
+    which hand a corner is."""
     kinds = list(kinds)
     d = out / "worlds"
     d.mkdir(parents=True, exist_ok=True)
     made = []
     for i in range(count):
         kind, s = kinds[i % len(kinds)], seed + i
-        path = d / f"gen-{kind}-{s}{'-turned' if turned else ''}.toml"
+        path = d / f"gen-{kind}-{s}{'-turned' * turned}{'-mirrored' * mirrored}.toml"  # the world's name
         if not path.is_file():
             data = gen.generate(s, kind)
-            if turned:
-                data = gen.turned(data, random.Random(f"turn:{s}").uniform(0.0, 2 * math.pi), mirror=s % 2 == 1)
+            if turned or mirrored:
+                angle = random.Random(f"turn:{s}").uniform(0.0, 2 * math.pi) if turned else 0.0
+                data = gen.turned(data, angle, mirrored)
             path.write_text(gen.to_toml(data))
         made.append((str(path), kind, s))
     return made

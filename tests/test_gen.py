@@ -53,7 +53,7 @@ def test_a_turned_world_is_the_same_world_to_the_robot(mirror: bool) -> None:
     for kind, seed in (("rooms", 2), ("corridors", 5), ("crowd", 1)):
         data = gen.generate(seed, kind)
         turned = world.parse(tomllib.loads(gen.to_toml(gen.turned(data, 2.2, mirror))))
-        assert gen.check(turned) == [] and turned.name.endswith("-turned")
+        assert gen.check(turned) == [] and turned.name == f"gen-{kind}-{seed}-turned" + "-mirrored" * mirror
         assert all(abs(a[0] - b[0]) > 0.01 and abs(a[1] - b[1]) > 0.01 for a, b in turned.walls), "no wall on an axis"
         still = dict(data, mover=[])  # movers keep their outlines square to the axes: turned, they differ
         same, other = Simulator(world.parse(still)), Simulator(world.parse(gen.turned(still, 2.2, mirror)))
@@ -62,15 +62,26 @@ def test_a_turned_world_is_the_same_world_to_the_robot(mirror: bool) -> None:
         assert other.clearance() == pytest.approx(same.clearance(), abs=1e-3)
 
 
-def test_a_turned_bench_draws_each_world_turned_by_its_own_seed(tmp_path: Path) -> None:
-    made = robustness.make_worlds(tmp_path, 4, 1, gen.SWEEP_KINDS, turned=True)
-    assert [Path(p).name for p, _, _ in made] == [
-        f"gen-{k}-{s}-turned.toml" for k, s in zip(gen.SWEEP_KINDS, (1, 2, 3, 4), strict=True)
-    ]
-    descriptions = [world.load(p).description for p, _, _ in made]
-    assert [d.endswith("mirrored.") for d in descriptions] == [True, False, True, False], "odd seeds mirrored"
-    again = robustness.make_worlds(tmp_path / "again", 4, 1, gen.SWEEP_KINDS, turned=True)
-    assert [Path(p).read_text() for p, _, _ in again] == [Path(p).read_text() for p, _, _ in made]
+def test_a_turned_or_mirrored_bench_draws_each_world_so_and_names_it_so(tmp_path: Path) -> None:
+    kinds = gen.SWEEP_KINDS
+    for turned, mirrored, suffix in (
+        (True, False, "-turned"),
+        (False, True, "-mirrored"),
+        (True, True, "-turned-mirrored"),
+    ):
+        made = robustness.make_worlds(tmp_path / suffix, 4, 1, kinds, turned, mirrored)
+        assert [Path(p).name for p, _, _ in made] == [
+            f"gen-{k}-{s}{suffix}.toml" for k, s in zip(kinds, (1, 2, 3, 4), strict=True)
+        ]
+        angles = set()
+        for p, _, _ in made:
+            w = world.load(p)
+            assert w.name == Path(p).stem and gen.check(w) == []
+            assert ("Turned by" in w.description) == turned and w.description.lower().endswith("mirrored.") == mirrored
+            angles.add(w.description.split("urned by ")[-1][:5])
+        assert not turned or len(angles) == 4, "each world its own angle"
+        again = robustness.make_worlds(tmp_path / "again" / suffix, 4, 1, kinds, turned, mirrored)
+        assert [Path(p).read_text() for p, _, _ in again] == [Path(p).read_text() for p, _, _ in made]
 
 
 def test_a_world_written_as_toml_keeps_any_description() -> None:
@@ -263,7 +274,7 @@ def test_sim_gen_writes_a_world_sim_run_can_read(procs: Procs, tmp_path: Path) -
     assert world.load(str(out)).name == "gen-corridors-7" and (tmp_path / "w.png").stat().st_size > 5000
     r = procs.run("sim", "gen", "--seed", "7", "--kind", "corridors", "--turn", "30", "--mirror", "-o", str(out))
     assert r.returncode == 0 and "Turned by 0.524 rad, mirrored." in r.stdout, r.stdout + r.stderr
-    assert world.load(str(out)).name == "gen-corridors-7-turned"
+    assert world.load(str(out)).name == "gen-corridors-7-turned-mirrored"
     r = procs.run("sim", "gen", "--kind", "maze", "-o", str(out))
     assert r.returncode == 2 and "unknown kind" in r.stderr
 

@@ -247,9 +247,9 @@ def sim_bench(
         bool, typer.Option("--check", help="Exit 1 unless 0 static collisions and no stall over 60 s.")
     ] = False,
     turned: Annotated[
-        bool,
-        typer.Option("--turned", help="Turn each generated world by an angle drawn from its seed; mirror every other."),
+        bool, typer.Option("--turned", help="Turn each generated world by an angle drawn from its seed.")
     ] = False,
+    mirrored: Annotated[bool, typer.Option("--mirrored", help="Mirror each generated world left for right.")] = False,
 ) -> None:
     """Run control systems in generated worlds nobody tuned them to (or in your own, --world):
     collisions by kind, stalls, rooms reached, coverage; a table, a summary and a contact sheet of
@@ -279,7 +279,11 @@ def sim_bench(
     workers = jobs or ((os.cpu_count() or 1) if lockstep else 1)
     root = Path(out)
     root.mkdir(parents=True, exist_ok=True)
-    made = robustness.own_worlds(own, seeds) if own else robustness.make_worlds(root, n_worlds, seed, kind_list, turned)
+    made = (
+        robustness.own_worlds(own, seeds)
+        if own
+        else robustness.make_worlds(root, n_worlds, seed, kind_list, turned, mirrored)
+    )
     todo = [
         robustness.Job(s, path, kind, wseed + 1000 * sample, duration, mode, speed, latency)
         for path, kind, wseed in made
