@@ -338,6 +338,13 @@ class Floor:
         j = int((p[0] - self.x0) / GRID)
         return min(max(i, 0), self.clear.shape[0] - 1), min(max(j, 0), self.clear.shape[1] - 1)
 
+    def cells(self, px: np.ndarray, py: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """``cell`` for many points at once (``cell`` stays scalar: placement calls it in its loops,
+        where numpy's overhead on one point made generating a world a third slower)."""
+        i = np.clip(((py - self.y0) / GRID).astype(int), 0, self.clear.shape[0] - 1)
+        j = np.clip(((px - self.x0) / GRID).astype(int), 0, self.clear.shape[1] - 1)
+        return i, j
+
     def at(self, p: tuple[float, float]) -> float:
         return float(self.clear[self.cell(p)])
 
@@ -574,6 +581,11 @@ def generate(seed: int, kind: str = "mixed") -> dict[str, Any]:
     raise ConfigError(f"no valid world after 100 attempts for seed {seed}", entry="--seed")
 
 
+def suffix(turned: bool, mirror: bool) -> str:
+    """What a turned or mirrored world's name adds to its own: ``-turned``, ``-mirrored``, both or none."""
+    return "-turned" * turned + "-mirrored" * mirror
+
+
 def turned(data: dict[str, Any], angle: float, mirror: bool = False) -> dict[str, Any]:
     """The same world turned by ``angle`` about the origin (and first mirrored left for right, when
     ``mirror``): the generator's walls all run along x and y, and a floor plan of one's own need not;
@@ -587,7 +599,7 @@ def turned(data: dict[str, Any], angle: float, mirror: bool = False) -> dict[str
         return [round(c * x - s * y, 4), round(s * x + c * y, 4)]
 
     how = [f"turned by {angle:.3f} rad"] * bool(angle) + ["mirrored"] * mirror
-    name = data["name"] + "".join(f"-{h.split()[0]}" for h in how)
+    name = data["name"] + suffix(bool(angle), mirror)
     out = {**data, "name": name, "description": f"{data['description']} {', '.join(how).capitalize()}."}
     x, y = pt([data["start"]["x"], data["start"]["y"]])
     th = data["start"].get("theta", 0.0)

@@ -62,9 +62,7 @@ def floor(world: World, cell: float = 0.25) -> np.ndarray:
     else:
         grid = gen.Floor(outline(world), world)  # the generator's grid of clearances, and its flood fill
         reached = grid.reachable(world.start[:2], RobotSpec().radius)
-        i = np.clip(((pts[:, 1] - grid.y0) / gen.GRID).astype(int), 0, reached.shape[0] - 1)
-        j = np.clip(((pts[:, 0] - grid.x0) / gen.GRID).astype(int), 0, reached.shape[1] - 1)
-        inside = reached[i, j]
+        inside = reached[grid.cells(pts[:, 0], pts[:, 1])]
     return pts[inside] if len(pts) else pts
 
 

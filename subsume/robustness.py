@@ -67,7 +67,7 @@ def make_worlds(
     made = []
     for i in range(count):
         kind, s = kinds[i % len(kinds)], seed + i
-        path = d / f"gen-{kind}-{s}{'-turned' * turned}{'-mirrored' * mirrored}.toml"  # the world's name
+        path = d / f"gen-{kind}-{s}{gen.suffix(turned, mirrored)}.toml"  # the world's name
         if not path.is_file():
             data = gen.generate(s, kind)
             if turned or mirrored:
