@@ -1,7 +1,10 @@
 """Both robots in floor plans unlike the generator's (its plans are axis-aligned rectangles whose
-movers never stop): slanted walls, hexagonal rooms, a zigzag corridor, a big hall, a dead end, a
-corridor of the generator's narrowest width entered straight from a room. Lock-step, three seeds,
-10 sim-minutes each; prints the README's table and writes a contact sheet of each world's seed-1 runs.
+movers never stop, none in a corridor under 2.2 m): slanted walls, hexagonal rooms, a zigzag
+corridor, a big hall, a dead end, a corridor of the generator's narrowest width entered straight
+from a room; a loop corridor with a person walking it, a T of corridors with a cart shuttling in
+its stem, a hall of pillars crossed on its diagonals, an octagon with doors in its slanted walls.
+Lock-step, three seeds, 10 sim-minutes each; prints the README's table and writes a contact sheet of
+each world's seed-1 runs.
 
     python benchmarks/probes.py [--seeds 3] [--duration 600] [--jobs 2] [-o docs/probes.png]
 """
@@ -19,7 +22,10 @@ sys.path.insert(0, str(ROOT))
 
 from subsume import robustness  # noqa: E402
 
-WORLDS = ("slanted", "hexagons", "zigzag", "big-hall", "dead-end", "narrow-mouth")
+WORLDS = (
+    *("slanted", "hexagons", "zigzag", "big-hall", "dead-end", "narrow-mouth"),
+    *("ring", "tee", "pillars", "octagon"),
+)
 SYSTEMS = ("doors", "explore")
 
 

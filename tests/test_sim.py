@@ -11,7 +11,7 @@ import pytest
 
 from subsume.errors import ConfigError
 from subsume.hardware.simbase import sim_base
-from subsume.sim import sonar, world
+from subsume.sim import gen, sonar, world
 from subsume.sim.simulator import RobotSpec, Simulator
 
 R = 0.2
@@ -179,6 +179,7 @@ def test_shipped_worlds_load(name: str) -> None:
     w = world.load(name)
     assert w.walls and w.rooms
     assert w.room_at(w.start[:2]) is not None, "the robot starts inside a room"
+    assert gen.check(w) == [], "fair as a generated world is: the start free, every room reachable"
 
 
 @pytest.mark.parametrize(
