@@ -31,7 +31,8 @@ it flees as before. Nor is a way open that the robot's body would not clear: an 
 sonar's cone it would be nearest it. Reversing towards a goal behind, with the pair of sonars
 either side of the tail seeing a metre, the wall-hugger scraped along a wall 0.15 m off its
 quarter into a collision, the force of it only steering.
-The wall-hugger's AVOID is given ``coming``; the wanderer's is not (with it, it fled less and was hit
+The wall-hugger's AVOID is given ``coming``, and so is the wanderer's from level 2, where PATHPLAN
+steers it to a freeway through a door; level 1's wanderer is not (with it, it fled less and was hit
 more), and without it AVOID flees as it always did.
 """
 
