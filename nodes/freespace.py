@@ -5,6 +5,13 @@ Of the long returns it prefers the one that leads somewhere new: it remembers, f
 long the robot has spent in each cell of a coarse grid, and weighs each return by how little time
 was spent where it ends. The longest return of a room is usually across it, back where the robot
 came from; the one through a door leads out.
+
+With ``heard`` (off unless a wiring file sets it), also by how long it has heard echoes from where
+a return ends: the robot's legs end short of the walls, so the cells along its own room's walls are
+seldom stood in and stay as new as the room through the door, and it crosses its own room again and
+again. Those walls are heard all the time, the far room's wall through a door hardly ever. At 0.25
+the wanderer reached a second room in 83 % of the sweep's multi-room worlds against 79 %, and was
+hit no less (docs/robustness.md): the hits are the target not yet met, so it stays off.
 """
 
 from __future__ import annotations
@@ -26,15 +33,26 @@ class Freespace(Module):
         cell: float = 1.0  # [m] of the grid of where the robot has been
         familiar: float = 20.0  # [s] spent in a cell that halve the appeal of a freeway ending there
         short: float = 1.0  # judge a freeway by the cell this far short of its echo [m]
+        heard: float = 0.0  # a second of echoes heard from a cell counts as this long spent in it [s]; 0: off
 
     def reset(self) -> None:
         super().reset()
         self.spent: dict[tuple[int, int], float] = {}
         self.last: Odometry | None = None
         self.last_t = 0.0
+        self.echoes: dict[tuple[int, int], float] = {}  # cell -> seconds its echoes were heard
+        self.sonar_t: float | None = None
 
     def key(self, x: float, y: float) -> tuple[int, int]:
         return (math.floor(x / self.p.cell), math.floor(y / self.p.cell))
+
+    def hear(self, ring: Sonar, odo: Odometry, dt: float) -> None:
+        """Count ``dt`` for the cell of every echo in ``ring`` (a reading of ``max_range`` is none)."""
+        for i, d in enumerate(ring.ranges):
+            if d < ring.max_range:
+                a = odo.theta + ring.bearing(i)
+                k = self.key(odo.x + d * math.cos(a), odo.y + d * math.sin(a))
+                self.echoes[k] = self.echoes.get(k, 0.0) + dt
 
     def step(self, ports: Ports, now: float) -> Outputs:
         odo = ports.get("odometry", Odometry)
@@ -46,6 +64,9 @@ class Freespace(Module):
         ring = ports.get("sonar", Sonar)
         if ring is None or not ports.new("sonar"):
             return {}
+        if odo is not None and self.p.heard > 0:
+            self.hear(ring, odo, 0.0 if self.sonar_t is None else max(0.0, min(1.0, now - self.sonar_t)))
+        self.sonar_t = now
         best, best_score = None, 0.0
         for i, d in enumerate(ring.ranges):
             if d < self.p.threshold:
@@ -53,9 +74,11 @@ class Freespace(Module):
             a = wrap_angle(ring.bearing(i))
             score = d
             if odo is not None:
-                reach = d - self.p.short
-                end = self.key(odo.x + reach * math.cos(odo.theta + a), odo.y + reach * math.sin(odo.theta + a))
-                score = d * self.p.familiar / (self.p.familiar + self.spent.get(end, 0.0))
+                c, s = math.cos(odo.theta + a), math.sin(odo.theta + a)
+                end = self.key(odo.x + (d - self.p.short) * c, odo.y + (d - self.p.short) * s)
+                echo = self.key(odo.x + d * c, odo.y + d * s)
+                known = self.spent.get(end, 0.0) + self.p.heard * self.echoes.get(echo, 0.0)
+                score = d * self.p.familiar / (self.p.familiar + known)
             if score > best_score:
                 best, best_score = (a, d), score
         if best is None:

@@ -550,6 +550,23 @@ def test_freespace_prefers_the_long_return_that_leads_somewhere_new() -> None:
     assert isinstance(out, Goal) and out.angle == pytest.approx(wrap_angle(A0 + math.pi)) and out.distance == 4.0
 
 
+def test_freespace_with_heard_finds_a_wall_heard_for_a_minute_as_stale_as_a_place_it_has_been() -> None:
+    def after_a_minute(heard: float, s0: float) -> Goal:
+        """A minute standing still, sonar 0 on something ``s0`` off and sonar 6 on a post 1 m off;
+        then the post is gone and sonar 6 hears a wall 4 m off, never heard before."""
+        s = Script(load_node("freespace")(threshold=2.0, familiar=5.0, heard=heard))
+        for k in range(1201):
+            s.step(k * 0.05, sonar=ring(default=1.0, s0=s0), odometry=odo(0, 0))
+        g = s.step(60.05, sonar=ring(default=1.0, s0=s0, s6=4.0), odometry=odo(0, 0))["freeway"]
+        assert isinstance(g, Goal)
+        return g
+
+    g = after_a_minute(heard=0.25, s0=5.0)  # the wall 5 m off, heard all along, is stale: the new one wins
+    assert g.distance == 4.0 and g.angle == pytest.approx(wrap_angle(A0 + math.pi))
+    assert after_a_minute(heard=0.0, s0=5.0).distance == 5.0, "off (the default), the longer return wins"
+    assert after_a_minute(heard=0.25, s0=6.0).distance == 6.0, "the ring's range is no echo: open floor is never heard"
+
+
 def test_feelforce_caught_between_two_things_coming_pushes_aside_to_the_side_with_more_room() -> None:
     def feel(behind: float, frames: int = 13, **params: float) -> tuple[Force, str]:
         ff = Script(load_node("feelforce")(**params))
