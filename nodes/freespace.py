@@ -46,13 +46,17 @@ class Freespace(Module):
     def key(self, x: float, y: float) -> tuple[int, int]:
         return (math.floor(x / self.p.cell), math.floor(y / self.p.cell))
 
-    def hear(self, ring: Sonar, odo: Odometry, dt: float) -> None:
-        """Count ``dt`` for the cell of every echo in ``ring`` (a reading of ``max_range`` is none)."""
+    def hear(self, ring: Sonar, odo: Odometry, dt: float) -> list[tuple[int, int]]:
+        """The cell where each of ``ring``'s readings ends; ``dt`` counted for those that are echoes
+        (a reading of ``max_range`` is none)."""
+        cells = []
         for i, d in enumerate(ring.ranges):
+            a = odo.theta + ring.bearing(i)
+            k = self.key(odo.x + d * math.cos(a), odo.y + d * math.sin(a))
             if d < ring.max_range:
-                a = odo.theta + ring.bearing(i)
-                k = self.key(odo.x + d * math.cos(a), odo.y + d * math.sin(a))
                 self.echoes[k] = self.echoes.get(k, 0.0) + dt
+            cells.append(k)
+        return cells
 
     def step(self, ports: Ports, now: float) -> Outputs:
         odo = ports.get("odometry", Odometry)
@@ -64,8 +68,9 @@ class Freespace(Module):
         ring = ports.get("sonar", Sonar)
         if ring is None or not ports.new("sonar"):
             return {}
+        ends = None  # each reading's cell, only when echoes count
         if odo is not None and self.p.heard > 0:
-            self.hear(ring, odo, 0.0 if self.sonar_t is None else max(0.0, min(1.0, now - self.sonar_t)))
+            ends = self.hear(ring, odo, 0.0 if self.sonar_t is None else max(0.0, min(1.0, now - self.sonar_t)))
         self.sonar_t = now
         best, best_score = None, 0.0
         for i, d in enumerate(ring.ranges):
@@ -76,8 +81,9 @@ class Freespace(Module):
             if odo is not None:
                 c, s = math.cos(odo.theta + a), math.sin(odo.theta + a)
                 end = self.key(odo.x + (d - self.p.short) * c, odo.y + (d - self.p.short) * s)
-                echo = self.key(odo.x + d * c, odo.y + d * s)
-                known = self.spent.get(end, 0.0) + self.p.heard * self.echoes.get(echo, 0.0)
+                known = self.spent.get(end, 0.0)
+                if ends is not None:
+                    known += self.p.heard * self.echoes.get(ends[i], 0.0)
                 score = d * self.p.familiar / (self.p.familiar + known)
             if score > best_score:
                 best, best_score = (a, d), score
