@@ -2,7 +2,9 @@
 movers never stop, none in a corridor under 2.2 m): slanted walls, hexagonal rooms, a zigzag
 corridor, a big hall, a dead end, a corridor of the generator's narrowest width entered straight
 from a room; a loop corridor with a person walking it, a T of corridors with a cart shuttling in
-its stem, a hall of pillars crossed on its diagonals, an octagon with doors in its slanted walls.
+its stem, a hall of pillars crossed on its diagonals, an octagon with doors in its slanted walls; a
+furnished flat (and the same with the generator's narrowest hall and doors), a cafe of tables and
+chairs on thin legs, a shop's aisles with a cart.
 Lock-step, three seeds, 10 sim-minutes each; prints the README's table and writes a contact sheet of
 each world's seed-1 runs.
 
@@ -25,6 +27,7 @@ from subsume import robustness  # noqa: E402
 WORLDS = (
     *("slanted", "hexagons", "zigzag", "big-hall", "dead-end", "narrow-mouth"),
     *("ring", "tee", "pillars", "octagon"),
+    *("flat", "flat-narrow", "cafe", "aisles"),
 )
 SYSTEMS = ("doors", "explore")
 
