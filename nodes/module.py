@@ -189,7 +189,12 @@ def clear_way(ring: Sonar | None, angle: float, clearance: float, widest: float)
     ``angle`` itself is judged by the sonar nearest it and that sonar's clockwise neighbour (the pair
     either side of it half the time; else one of them and a sonar 45° off). Judged by the pair either
     side, the wanderer was hit 9 times in 100 worlds of crates and movers, against once: the wider
-    check sends more flights sideways, out of a mover's line."""
+    check sends more flights sideways, out of a mover's line.
+
+    With no pair clear, the way is the longest single return over ``clearance`` within ``widest``: in
+    a nook a little wider than the robot, turned across it, every end is halted and only one sonar
+    sees out of the mouth; fleeing along the force there stood the robot still for good, while once
+    it faces the mouth the pair COLLIDE watches sees down the nook and the robot drives out."""
     if ring is None or len(ring.ranges) < 2:
         return angle
     step = 2 * math.pi / len(ring.ranges)
@@ -202,6 +207,11 @@ def clear_way(ring: Sonar | None, angle: float, clearance: float, widest: float)
         off = abs(wrap_angle(a - angle))
         if off <= widest and way_clear(ring, a, clearance) and (best is None or off < best[0]):
             best = (off, a)
+    if best is None:
+        for j, d in enumerate(ring.ranges):
+            a = ring.angle0 + j * step
+            if d >= clearance and abs(wrap_angle(a - angle)) <= widest and (best is None or d > best[0]):
+                best = (d, a)
     return angle if best is None else wrap_angle(best[1])
 
 

@@ -87,6 +87,18 @@ def test_runaway_caught_between_a_wall_ahead_and_something_behind_runs_the_neare
     assert s.step(0.5, force=Force(2.0, 0.0))["heading"].angle == pytest.approx(0.0)  # type: ignore[attr-defined]
 
 
+def test_runaway_turned_across_a_nook_heads_for_the_one_sonar_that_sees_out() -> None:
+    """No pair is clear, so no way is by COLLIDE's measure; but the mouth shows in one sonar (255°,
+    75° off the force behind): along the force the robot would stand halted for good."""
+    s = Script(load_node("runaway")(threshold=1.0, clearance=0.6, widest=120.0))
+    s.step(0, sonar=ring(default=0.2, s2=0.4, s3=0.4, s8=1.3))
+    out = s.step(0.1, force=Force(-7.0, 0.0))["heading"]
+    assert isinstance(out, Heading) and wrap_angle(out.angle) == pytest.approx(math.radians(-105))
+    # the one long return is over the widest turn off the force: along the force, as before
+    s.step(0.2, sonar=ring(default=0.2, s1=1.3))
+    assert s.step(0.3, force=Force(-7.0, 0.0))["heading"].angle == pytest.approx(math.pi)  # type: ignore[attr-defined]
+
+
 def test_a_way_is_judged_by_the_pair_of_sonars_either_side_of_it() -> None:
     """The pair COLLIDE would watch facing that way: for 179° the sonars at 165° and 195°, not 135°."""
     assert way_clear(ring(s4=0.3), math.radians(179), 0.6)  # 135°: not in the way
@@ -719,3 +731,4 @@ def test_feelforce_feels_an_approaching_echo_where_it_will_be_but_not_its_own_mo
     assert drive_at("s3", 0.3, start=0.9) == "approached" and drive_at("s3", 0.0, start=0.9) == "feeling"
     assert drive_at("s3", 0.15, start=0.9) == "feeling"  # steering towards a wall at 25°: not something coming
     assert drive_at("s3", 0.6) == "feeling" and drive_at("s1", 0.6, start=0.9) == "feeling"
+
