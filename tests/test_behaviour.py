@@ -240,6 +240,20 @@ def test_a_floor_plan_unlike_the_generators_hexagons(system: str) -> None:
         assert set(r["rooms_visited"]) == {"a", "b"}, r["key"]
 
 
+@pytest.mark.parametrize("system", ["level0", "wander"])
+def test_a_robot_started_in_a_nook_a_little_wider_than_itself_gets_out(system: str) -> None:
+    """nook: 0.75 m wide, the robot facing its end. Turned across it, every end was halted and only
+    one sonar saw out of the mouth: fleeing along the force, it stood there for the whole run. (Not a
+    shipped world: its start is nearer the walls than a fair world's, ``sim.gen.check``.)"""
+    from subsume import robustness
+
+    nook = str(Path(__file__).parent / "data" / "nook.toml")
+    for seed in (1, 2, 3):
+        r = robustness.run_job(robustness.Job(system, nook, "own", seed, 60.0))
+        assert "error" not in r, r.get("error")
+        assert r["collisions"] == 0 and "west" in r["rooms_visited"], (r["key"], r["rooms_visited"])
+
+
 @pytest.mark.timeout(300)
 def test_the_wall_hugger_goes_down_a_corridor_1_2_m_wide() -> None:
     """zigzag's corridor is 1.2 m wide (the generator's narrowest) with two 45° bends. At its mouth the
