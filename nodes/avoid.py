@@ -42,7 +42,7 @@ import math
 from dataclasses import dataclass
 
 from ..bus.messages import Force, Heading, Odometry, Sonar
-from .module import Module, Outputs, Ports, clear_way, way_clear, wrap_angle
+from .module import Flight, Module, Outputs, Ports, way_clear, wrap_angle
 
 
 class Avoid(Module):
@@ -58,6 +58,7 @@ class Avoid(Module):
         flee: float = 0.5  # how far it flees then [m]
         clearance: float = 0.6  # a way to flee is clear when nothing is nearer along it [m] (RUNAWAY's)
         widest: float = 120.0  # the farthest it turns off the force for a clear way [degrees]
+        patience: float = 1.0  # no way all round clear this long [s]: the longest single return (RUNAWAY's)
         hold: float = 3.0  # an attraction is held for its leg this long at most [s]
         resteer: float = 0.5  # and the heading perturbed afresh this often while held [s]
         open: float = 0.8  # a heading is open when the sonars facing it see nothing nearer [m]; 0: off
@@ -68,6 +69,7 @@ class Avoid(Module):
         super().reset()
         self.held: tuple[float, float, float, float] | None = None  # angle (odometry frame), leg, odometer, when
         self.steered = -math.inf
+        self.flight = Flight(self.p.patience)
 
     def holding(self, odo: Odometry | None, now: float) -> tuple[float, float] | None:
         """The held attraction in the robot frame now, as long as what is left of its leg, or None."""
@@ -110,6 +112,8 @@ class Avoid(Module):
         held = self.holding(odo, now)
         in_control = fresh or held is not None  # RUNAWAY is silenced
         ring = ports.get("sonar", Sonar)
+        if ring is not None and ports.new("sonar"):
+            self.flight.see(ring, now, self.p.clearance)
         goal = (att.x, att.y) if fresh and att is not None else held
         coming = ports.fresh("coming", Force, now, self.p.stale)
         share = None if force is None or goal is None else self.beside(force, coming, ring, goal)
@@ -121,7 +125,9 @@ class Avoid(Module):
             and (ports.new("attract") or (ports.new("force") and in_control))
         ):
             self.state = "fleeing"
-            way = clear_way(ring, math.atan2(force.y, force.x), self.p.clearance, math.radians(self.p.widest))
+            way = self.flight.way(
+                ring, math.atan2(force.y, force.x), self.p.clearance, math.radians(self.p.widest), now
+            )
             return {"heading": Heading(way, self.p.flee)}
         if att is not None and ports.new("attract"):
             x, y = att.x, att.y

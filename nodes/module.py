@@ -179,24 +179,17 @@ def wrap_angle(a: float) -> float:
     return a - math.pi
 
 
-def clear_way(ring: Sonar | None, angle: float, clearance: float, widest: float) -> float:
+def nearest_clear(ring: Sonar, angle: float, clearance: float, widest: float) -> float | None:
     """The direction nearest ``angle`` (robot frame) that the robot can drive along: once it faces it
     (nose or tail first), the pair of sonars either side of that end, which COLLIDE watches, sees
-    nothing nearer than ``clearance``. ``angle`` itself when that way is clear, when no way within
-    ``widest`` [rad] of it is (fleeing into something that halts the robot is standing still), or with
-    no sonar frame yet.
+    nothing nearer than ``clearance``. ``angle`` itself when that way is clear; None when no way
+    within ``widest`` [rad] of it is (fleeing into something that halts the robot is standing still:
+    ``Flight`` says what then).
 
     ``angle`` itself is judged by the sonar nearest it and that sonar's clockwise neighbour (the pair
     either side of it half the time; else one of them and a sonar 45° off). Judged by the pair either
     side, the wanderer was hit 9 times in 100 worlds of crates and movers, against once: the wider
-    check sends more flights sideways, out of a mover's line.
-
-    With no pair clear, the way is the longest single return over ``clearance`` within ``widest``: in
-    a nook a little wider than the robot, turned across it, every end is halted and only one sonar
-    sees out of the mouth; fleeing along the force there stood the robot still for good, while once
-    it faces the mouth the pair COLLIDE watches sees down the nook and the robot drives out."""
-    if ring is None or len(ring.ranges) < 2:
-        return angle
+    check sends more flights sideways, out of a mover's line."""
     step = 2 * math.pi / len(ring.ranges)
     nearest = math.floor((angle - ring.angle0) / step + 0.5)  # the sonar nearest ``angle``
     if way_clear(ring, ring.angle0 + (nearest - 0.5) * step, clearance):  # it and its clockwise neighbour
@@ -207,12 +200,55 @@ def clear_way(ring: Sonar | None, angle: float, clearance: float, widest: float)
         off = abs(wrap_angle(a - angle))
         if off <= widest and way_clear(ring, a, clearance) and (best is None or off < best[0]):
             best = (off, a)
-    if best is None:
-        for j, d in enumerate(ring.ranges):
-            a = ring.angle0 + j * step
-            if d >= clearance and abs(wrap_angle(a - angle)) <= widest and (best is None or d > best[0]):
-                best = (d, a)
-    return angle if best is None else wrap_angle(best[1])
+    return None if best is None else wrap_angle(best[1])
+
+
+def longest_return(ring: Sonar, angle: float, clearance: float, widest: float) -> float | None:
+    """The bearing of the longest single return over ``clearance`` within ``widest`` of ``angle``."""
+    best: tuple[float, float] | None = None
+    for i, d in enumerate(ring.ranges):
+        a = ring.bearing(i)
+        if d >= clearance and abs(wrap_angle(a - angle)) <= widest and (best is None or d > best[0]):
+            best = (d, a)
+    return None if best is None else wrap_angle(best[1])
+
+
+class Flight:
+    """Where RUNAWAY (and AVOID, fleeing) sends the robot: along the force, or the nearest clear way
+    (``nearest_clear``); along the force when none is; and once no way all round has been clear for
+    ``patience`` seconds, the longest single return over the clearance within the
+    widest turn. Turned across a nook a little wider than the robot, every end is halted and only
+    one sonar sees out of the mouth: fleeing along the force, the robot stood there for the whole
+    run; facing the mouth, the pair COLLIDE watches sees down the nook and it drives out. Boxed in by
+    things on the move, a way opens within the second, and the flight waits for it as before (taking
+    the longest return at once turned wanderers in a crowd towards gaps closing on them: 8 hits in
+    100 runs against 6)."""
+
+    def __init__(self, patience: float) -> None:
+        self.patience = patience
+        self.since: float | None = None  # no way all round clear since
+        self.opened: float | None = None  # and a way clear since, if one is
+
+    def see(self, ring: Sonar, now: float, clearance: float) -> None:
+        """Each sonar frame: is any way all round clear? A way that shows for a frame or two (a beam
+        finding the far end of the nook it is turning in) is not yet a way out: one must stay clear
+        for half the patience before the wait begins again."""
+        n = len(ring.ranges)
+        if n >= 2 and all(min(ring.ranges[i], ring.ranges[(i + 1) % n]) < clearance for i in range(n)):
+            self.opened = None
+            self.since = now if self.since is None else self.since
+            return
+        self.opened = now if self.opened is None else self.opened
+        if now - self.opened >= self.patience / 2:
+            self.since = None
+
+    def way(self, ring: Sonar | None, angle: float, clearance: float, widest: float, now: float) -> float:
+        if ring is None or len(ring.ranges) < 2:
+            return angle
+        way = nearest_clear(ring, angle, clearance, widest)
+        if way is None and self.since is not None and now - self.since >= self.patience:
+            way = longest_return(ring, angle, clearance, widest)
+        return angle if way is None else way
 
 
 def way_clear(ring: Sonar, angle: float, clearance: float) -> bool:

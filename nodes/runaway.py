@@ -3,7 +3,8 @@ a run away along the force: a heading and a distance (Brooks 1986, level 0).
 
 Along the force, unless that way is blocked: caught between a wall in front and something coming
 from behind, the force points at the wall, COLLIDE halts the run, and the robot stands still while it
-is run into. Then it runs the nearest way that is clear (``clear_way``): sideways, out of the line."""
+is run into. Then it runs the nearest way that is clear (``nearest_clear``): sideways, out of the line;
+and boxed in all round for a second, towards the longest return (``Flight``)."""
 
 from __future__ import annotations
 
@@ -11,7 +12,7 @@ import math
 from dataclasses import dataclass
 
 from ..bus.messages import Force, Heading, Sonar
-from .module import NIL, Module, Outputs, Ports, clear_way
+from .module import NIL, Flight, Module, Outputs, Ports
 
 
 class Runaway(Module):
@@ -24,8 +25,16 @@ class Runaway(Module):
         distance: float = 0.5  # how far to run [m]
         clearance: float = 0.6  # a way is clear when nothing is nearer along it [m]
         widest: float = 120.0  # the farthest it turns off the force for a clear way [degrees]
+        patience: float = 1.0  # no way all round clear this long [s]: the longest single return (``Flight``)
+
+    def reset(self) -> None:
+        super().reset()
+        self.flight = Flight(self.p.patience)
 
     def step(self, ports: Ports, now: float) -> Outputs:
+        ring = ports.get("sonar", Sonar)
+        if ring is not None and ports.new("sonar"):
+            self.flight.see(ring, now, self.p.clearance)
         f = ports.get("force", Force)
         if f is None or not ports.new("force"):
             return {}
@@ -33,5 +42,5 @@ class Runaway(Module):
             self.state = NIL
             return {}
         self.state = "fleeing"
-        way = clear_way(ports.get("sonar", Sonar), math.atan2(f.y, f.x), self.p.clearance, math.radians(self.p.widest))
+        way = self.flight.way(ring, math.atan2(f.y, f.x), self.p.clearance, math.radians(self.p.widest), now)
         return {"heading": Heading(way, self.p.distance)}

@@ -89,14 +89,27 @@ def test_runaway_caught_between_a_wall_ahead_and_something_behind_runs_the_neare
 
 def test_runaway_turned_across_a_nook_heads_for_the_one_sonar_that_sees_out() -> None:
     """No pair is clear, so no way is by COLLIDE's measure; but the mouth shows in one sonar (255°,
-    75° off the force behind): along the force the robot would stand halted for good."""
-    s = Script(load_node("runaway")(threshold=1.0, clearance=0.6, widest=120.0))
-    s.step(0, sonar=ring(default=0.2, s2=0.4, s3=0.4, s8=1.3))
-    out = s.step(0.1, force=Force(-7.0, 0.0))["heading"]
-    assert isinstance(out, Heading) and wrap_angle(out.angle) == pytest.approx(math.radians(-105))
+    75° off the force behind): along the force the robot would stand halted for good. Boxed in all
+    round, it waits a second (``patience``) for a way to open, as one would among things on the move;
+    then it takes the mouth."""
+
+    def flee(frames: int, nook: Sonar, opened: range = range(0)) -> float:
+        s = Script(load_node("runaway")(threshold=1.0, clearance=0.6, widest=120.0, patience=1.0))
+        for k in range(frames):
+            sonar = ring() if k in opened else nook
+            out = s.step(k * 0.05, sonar=sonar, force=Force(-7.0, 0.0))["heading"]
+        assert isinstance(out, Heading)
+        return wrap_angle(out.angle)
+
+    nook = ring(default=0.2, s2=0.4, s3=0.4, s8=1.3)
+    assert flee(10, nook) == pytest.approx(math.pi), "along the force while it waits"
+    assert flee(22, nook) == pytest.approx(math.radians(-105)), "then out of the mouth"
+    assert flee(22, nook, opened=range(10, 11)) == pytest.approx(math.radians(-105)), "a way shown for a frame is none"
+    assert flee(30, nook, opened=range(4, 16)) == pytest.approx(math.pi), (
+        "one open half a second: the wait begins again"
+    )
     # the one long return is over the widest turn off the force: along the force, as before
-    s.step(0.2, sonar=ring(default=0.2, s1=1.3))
-    assert s.step(0.3, force=Force(-7.0, 0.0))["heading"].angle == pytest.approx(math.pi)  # type: ignore[attr-defined]
+    assert flee(40, ring(default=0.2, s1=1.3)) == pytest.approx(math.pi)
 
 
 def test_a_way_is_judged_by_the_pair_of_sonars_either_side_of_it() -> None:
@@ -731,4 +744,3 @@ def test_feelforce_feels_an_approaching_echo_where_it_will_be_but_not_its_own_mo
     assert drive_at("s3", 0.3, start=0.9) == "approached" and drive_at("s3", 0.0, start=0.9) == "feeling"
     assert drive_at("s3", 0.15, start=0.9) == "feeling"  # steering towards a wall at 25°: not something coming
     assert drive_at("s3", 0.6) == "feeling" and drive_at("s1", 0.6, start=0.9) == "feeling"
-
