@@ -216,13 +216,13 @@ def longest_return(ring: Sonar, angle: float, clearance: float, widest: float) -
 class Flight:
     """Where RUNAWAY (and AVOID, fleeing) sends the robot: along the force, or the nearest clear way
     (``nearest_clear``); along the force when none is; and once no way all round has been clear for
-    ``patience`` seconds, the longest single return over the clearance within the
-    widest turn. Turned across a nook a little wider than the robot, every end is halted and only
-    one sonar sees out of the mouth: fleeing along the force, the robot stood there for the whole
-    run; facing the mouth, the pair COLLIDE watches sees down the nook and it drives out. Boxed in by
-    things on the move, a way opens within the second, and the flight waits for it as before (taking
-    the longest return at once turned wanderers in a crowd towards gaps closing on them: 8 hits in
-    100 runs against 6)."""
+    ``patience`` seconds, the longest single return over the clearance within the widest turn.
+    Turned across a nook a little wider than the robot, every end is halted and only one sonar sees
+    out of the mouth: fleeing along the force, the robot stood there for the whole run; facing the
+    mouth, the pair COLLIDE watches sees down the nook and it drives out. Boxed in by things on the
+    move, a way opens within the second, and the flight waits for it as before (taking the longest
+    return at once turned wanderers in a crowd towards gaps closing on them: 8 hits in 100 runs
+    against 6)."""
 
     def __init__(self, patience: float) -> None:
         self.patience = patience
@@ -243,6 +243,8 @@ class Flight:
             self.since = None
 
     def way(self, ring: Sonar | None, angle: float, clearance: float, widest: float, now: float) -> float:
+        """The heading to flee on from a force along ``angle`` (robot frame); ``angle`` itself with no
+        sonar frame yet."""
         if ring is None or len(ring.ranges) < 2:
             return angle
         way = nearest_clear(ring, angle, clearance, widest)
