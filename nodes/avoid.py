@@ -69,7 +69,7 @@ class Avoid(Module):
         super().reset()
         self.held: tuple[float, float, float, float] | None = None  # angle (odometry frame), leg, odometer, when
         self.steered = -math.inf
-        self.flight = Flight(self.p.patience)
+        self.flight = Flight(self.p.patience, self.p.clearance, math.radians(self.p.widest))
 
     def holding(self, odo: Odometry | None, now: float) -> tuple[float, float] | None:
         """The held attraction in the robot frame now, as long as what is left of its leg, or None."""
@@ -113,7 +113,7 @@ class Avoid(Module):
         in_control = fresh or held is not None  # RUNAWAY is silenced
         ring = ports.get("sonar", Sonar)
         if ring is not None and ports.new("sonar"):
-            self.flight.see(ring, now, self.p.clearance)
+            self.flight.see(ring, now)
         goal = (att.x, att.y) if fresh and att is not None else held
         coming = ports.fresh("coming", Force, now, self.p.stale)
         share = None if force is None or goal is None else self.beside(force, coming, ring, goal)
@@ -125,9 +125,7 @@ class Avoid(Module):
             and (ports.new("attract") or (ports.new("force") and in_control))
         ):
             self.state = "fleeing"
-            way = self.flight.way(
-                ring, math.atan2(force.y, force.x), self.p.clearance, math.radians(self.p.widest), now
-            )
+            way = self.flight.way(ring, math.atan2(force.y, force.x), now)
             return {"heading": Heading(way, self.p.flee)}
         if att is not None and ports.new("attract"):
             x, y = att.x, att.y

@@ -224,17 +224,18 @@ class Flight:
     return at once turned wanderers in a crowd towards gaps closing on them: 8 hits in 100 runs
     against 6)."""
 
-    def __init__(self, patience: float) -> None:
-        self.patience = patience
+    def __init__(self, patience: float, clearance: float, widest: float) -> None:
+        self.patience, self.clearance, self.widest = patience, clearance, widest  # [s], [m], [rad]
         self.since: float | None = None  # no way all round clear since
         self.opened: float | None = None  # and a way clear since, if one is
 
-    def see(self, ring: Sonar, now: float, clearance: float) -> None:
+    def see(self, ring: Sonar, now: float) -> None:
         """Each sonar frame: is any way all round clear? A way that shows for a frame or two (a beam
         finding the far end of the nook it is turning in) is not yet a way out: one must stay clear
         for half the patience before the wait begins again."""
         n = len(ring.ranges)
-        if n >= 2 and all(min(ring.ranges[i], ring.ranges[(i + 1) % n]) < clearance for i in range(n)):
+        mids = (ring.angle0 + (i + 0.5) * 2 * math.pi / n for i in range(n))  # each pair's way
+        if n >= 2 and not any(way_clear(ring, a, self.clearance) for a in mids):
             self.opened = None
             self.since = now if self.since is None else self.since
             return
@@ -242,14 +243,14 @@ class Flight:
         if now - self.opened >= self.patience / 2:
             self.since = None
 
-    def way(self, ring: Sonar | None, angle: float, clearance: float, widest: float, now: float) -> float:
+    def way(self, ring: Sonar | None, angle: float, now: float) -> float:
         """The heading to flee on from a force along ``angle`` (robot frame); ``angle`` itself with no
         sonar frame yet."""
         if ring is None or len(ring.ranges) < 2:
             return angle
-        way = nearest_clear(ring, angle, clearance, widest)
+        way = nearest_clear(ring, angle, self.clearance, self.widest)
         if way is None and self.since is not None and now - self.since >= self.patience:
-            way = longest_return(ring, angle, clearance, widest)
+            way = longest_return(ring, angle, self.clearance, self.widest)
         return angle if way is None else way
 
 

@@ -29,12 +29,12 @@ class Runaway(Module):
 
     def reset(self) -> None:
         super().reset()
-        self.flight = Flight(self.p.patience)
+        self.flight = Flight(self.p.patience, self.p.clearance, math.radians(self.p.widest))
 
     def step(self, ports: Ports, now: float) -> Outputs:
         ring = ports.get("sonar", Sonar)
         if ring is not None and ports.new("sonar"):
-            self.flight.see(ring, now, self.p.clearance)
+            self.flight.see(ring, now)
         f = ports.get("force", Force)
         if f is None or not ports.new("force"):
             return {}
@@ -42,5 +42,5 @@ class Runaway(Module):
             self.state = NIL
             return {}
         self.state = "fleeing"
-        way = self.flight.way(ring, math.atan2(f.y, f.x), self.p.clearance, math.radians(self.p.widest), now)
+        way = self.flight.way(ring, math.atan2(f.y, f.x), now)
         return {"heading": Heading(way, self.p.distance)}
