@@ -561,10 +561,13 @@ def markdown_comparison(table: list[dict[str, Any]]) -> str:
     for r in table:
         multi = r["multi_room_worlds"]
         rooms = f"{r['reached_2_rooms']}/{multi} ({_percent(r['reached_2_rooms'], multi):.0f} %)"
+        if not multi:
+            rooms = "no multi-room world"  # a hall of crates: a 0 % there would read as a failure
         hits = f"{r['hit_while_not_fleeing']}"
         coverage = f"{100 * r['mean_coverage']:.0f} %"
-        if r["samples"] > 1:
+        if r["samples"] > 1 and multi:
             rooms += ": " + ", ".join(map(str, r["rooms_per_sample"]))
+        if r["samples"] > 1:
             hits += " (" + ", ".join(map(str, r["hits_per_sample"])) + ")"
             coverage += ": " + ", ".join(f"{100 * c:.0f}" for c in r["coverage_per_sample"])
         lines.append(
@@ -576,20 +579,33 @@ def markdown_comparison(table: list[dict[str, Any]]) -> str:
 
 Row = dict[str, Any]
 
-#: what ``plot_comparison`` draws, a row each: label, the pooled figure, each sample's
-_COMPARED: list[tuple[str, Callable[[Row], float], Callable[[Row], list[float]]]] = [
+#: what ``plot_comparison`` draws, a row each: label, the pooled figure, each sample's, and whether a
+#: group's row has the figure at all
+_COMPARED: list[tuple[str, Callable[[Row], float], Callable[[Row], list[float]], Callable[[Row], bool]]] = [
     (
         "% of multi-room worlds: a 2nd room",
         lambda r: _percent(r["reached_2_rooms"], r["multi_room_worlds"]),
-        lambda r: [_percent(n, m) for n, m in zip(r["rooms_per_sample"], r["multi_per_sample"], strict=True)],
+        lambda r: [_percent(n, m) for n, m in zip(r["rooms_per_sample"], r["multi_per_sample"], strict=True) if m],
+        lambda r: r["multi_room_worlds"] > 0,
     ),
-    ("mean coverage, %", lambda r: 100.0 * r["mean_coverage"], lambda r: [100.0 * c for c in r["coverage_per_sample"]]),
+    (
+        "mean coverage, %",
+        lambda r: 100.0 * r["mean_coverage"],
+        lambda r: [100.0 * c for c in r["coverage_per_sample"]],
+        lambda r: True,
+    ),
     (
         "hits while not fleeing per 100 runs",
         lambda r: _percent(r["hit_while_not_fleeing"], r["runs"]),
         lambda r: [_percent(n, m) for n, m in zip(r["hits_per_sample"], r["runs_per_sample"], strict=True)],
+        lambda r: True,
     ),
 ]
+
+
+def panels(table: list[Row]) -> list[str]:
+    """The rows ``plot_comparison`` draws: those some group has (no rooms row for halls of one room)."""
+    return [label for label, _, _, has in _COMPARED if any(has(r) for r in table)]
 
 
 def plot_comparison(table: list[dict[str, Any]], path: Path) -> None:
@@ -601,11 +617,14 @@ def plot_comparison(table: list[dict[str, Any]], path: Path) -> None:
     import matplotlib.pyplot as plt
 
     systems = sorted({r["system"] for r in table})
-    fig, axes = plt.subplots(len(_COMPARED), len(systems), figsize=(4.5 * len(systems), 9.0), squeeze=False)
+    drawn = [c for c in _COMPARED if c[0] in panels(table)]
+    fig, axes = plt.subplots(len(drawn), len(systems), figsize=(4.5 * len(systems), 3.0 * len(drawn)), squeeze=False)
     for col, system in enumerate(systems):
         rows = [r for r in table if r["system"] == system]
-        for (label, pooled, dots), ax in zip(_COMPARED, axes[:, col], strict=True):
+        for (label, pooled, dots, has), ax in zip(drawn, axes[:, col], strict=True):
             for i, r in enumerate(rows):
+                if not has(r):
+                    continue
                 ax.bar(i, pooled(r), color="#88aacc")
                 ds = dots(r)
                 ax.plot([i] * len(ds), ds, "o", color="#224466", ms=4)

@@ -327,6 +327,25 @@ def test_bench_results_compared_pool_their_samples_and_show_each(procs: Procs, t
     assert r.returncode == 2 and f"{tmp_path / 'none'}: not a bench folder" in r.stderr
 
 
+def test_a_comparison_of_halls_of_one_room_shows_no_rooms_figure() -> None:
+    """Crowds are halls of one room: '0/0 (0 %)' of a second room there, or a rooms panel of zeros,
+    would read as a robot that never left its room."""
+    hall = {
+        "group": "crowd", "system": "doors", "samples": 2, "runs": 200, "reached_2_rooms": 0,
+        "multi_room_worlds": 0, "rooms_per_sample": [0, 0], "multi_per_sample": [0, 0],
+        "runs_per_sample": [100, 100], "hit_while_not_fleeing": 3, "hits_per_sample": [1, 2],
+        "hit_while_fleeing": 0, "static_collisions": 0, "longest_stall_s": 12.0, "mean_coverage": 0.5,
+        "coverage_per_sample": [0.5, 0.5],
+    }  # fmt: skip
+    rooms = dict(hall, group="sweep", reached_2_rooms=70, multi_room_worlds=74, rooms_per_sample=[70], samples=1)
+    rooms.update(multi_per_sample=[74], runs_per_sample=[100], hits_per_sample=[1], coverage_per_sample=[0.5])
+    lines = robustness.markdown_comparison([hall, rooms]).splitlines()
+    assert "| crowd | `doors` | 2 | no multi-room world | 50 %: 50, 50 | 3 (1, 2) |" in lines[2]
+    assert "| sweep | `doors` | 1 | 70/74 (95 %) |" in lines[3]
+    assert "% of multi-room worlds: a 2nd room" not in robustness.panels([hall])
+    assert robustness.panels([hall, rooms])[0] == "% of multi-room worlds: a 2nd room"
+
+
 @pytest.mark.timeout(600)
 def test_a_small_robustness_bench_has_no_static_collision_and_no_long_stall(procs: Procs, tmp_path: Path) -> None:
     """6 generated worlds x 2 systems x 2 sim-minutes in lock step; then resumed, it runs nothing again."""
