@@ -29,6 +29,7 @@ from .nodes.module import Ports
 from .wiring import System
 
 OTHER_CLOCK = 3600.0  # [s] a stamp this far from the bus time so far is on another clock
+LAG_OVER = 20  # a module's lag behind its inputs, as the last this many matched outputs show it
 
 
 def select(
@@ -143,7 +144,8 @@ def into(
     tail: float = 0.25,
 ) -> IntoReport:
     """Run ``module`` of ``system`` alone on the recorded ``messages`` (as ``record.read`` gives
-    them) and compare its outputs with the recorded ones, but for the last ``tail`` bus seconds.
+    them) and compare its outputs with the recorded ones, but for the last ``tail`` bus seconds
+    (and the module's own lag behind its inputs, as the recording ended).
     When the recording holds the module's journal, each step is the runner's own: the same inputs,
     in the same order, at the same bus time."""
     messages = list(messages)
@@ -290,13 +292,18 @@ def _compare(
     rep: IntoReport, outputs: Iterable[str], recorded: Outs, replayed: Outs, cut: float, tolerance: float
 ) -> IntoReport:
     """Match each port's outputs in order; an output either side has from after ``cut`` (the
-    recording's last moments, which may not have reached the recorder) is not a difference."""
+    recording's last moments, which may not have reached the recorder) is not a difference. Nor is
+    one from within the module's own lag of it: fed by the inputs' stamps, a replayed output is
+    stamped with its input's, the recorded one with the bus time its process stepped at, and a
+    process descheduled as the recording ended (a loaded machine) sent its last outputs too late
+    to be recorded, that much later than their inputs."""
     for p in outputs:
         a, b = recorded[p], replayed[p]
         k = 0
         while k < min(len(a), len(b)) and same_message(a[k][1], b[k][1], tolerance):
             k += 1
-        if k < max(len(a), len(b)) and min(x[0] for x in (a[k : k + 1] + b[k : k + 1])) > cut:
+        lag = max((a[i][0] - b[i][0] for i in range(max(0, k - LAG_OVER), k)), default=0.0)
+        if k < max(len(a), len(b)) and min(x[0] for x in (a[k : k + 1] + b[k : k + 1])) > cut - max(0.0, lag):
             a, b = a[:k], b[:k]
         rep.recorded[p], rep.replayed[p], rep.matched[p] = len(a), len(b), k
         if k < max(len(a), len(b)):

@@ -193,3 +193,23 @@ def test_a_lockstep_run_is_recorded_as_the_processes_bus_carries_it_and_is_the_b
     assert bad.returncode == 2 and "--latency is for --lockstep" in bad.stderr + bad.stdout
     bad = procs.run("sim", "run", "--lockstep", "-d", "5", "--record", str(tmp_path / "no" / "x.mcap"))
     assert bad.returncode == 2 and "--record: no folder" in bad.stderr, bad.stderr
+
+
+def test_a_replay_does_not_count_outputs_a_lagging_process_sent_too_late_to_be_recorded() -> None:
+    """Fed by their stamps, replayed outputs carry their inputs' stamps and recorded ones the time the
+    process stepped: a process 1 s behind as the recording ended had its last outputs unrecorded,
+    which is the recording's end, not a difference; the same outputs missing with no lag are one."""
+    from subsume import replay
+    from subsume.bus.messages import Halt
+
+    said = [(0.05 * i, Halt(False)) for i in range(200)]  # inputs every 0.05 s, 10 s of them
+    late = [(t + (1.0 if t > 8.0 else 0.0), m) for t, m in said[:180]]  # 1 s behind at the end: 20 unrecorded
+    for recorded, differs in ((late, False), (said[:180], True)):
+        rep = replay._compare(
+            replay.IntoReport("collide"), ["halt"], {"halt": recorded}, {"halt": said}, 9.95 - 0.25, 0
+        )
+        assert (rep.first is not None) == differs
+        assert rep.same != differs
+    wrong = [*said[:100], (5.0, Halt(True)), *said[101:]]  # a real difference, mid-run, is still one
+    rep = replay._compare(replay.IntoReport("collide"), ["halt"], {"halt": late}, {"halt": wrong}, 9.7, 0)
+    assert rep.first is not None and rep.first.index == 100
