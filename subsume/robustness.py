@@ -560,14 +560,14 @@ def markdown_comparison(table: list[dict[str, Any]]) -> str:
     ]
     for r in table:
         multi = r["multi_room_worlds"]
+        # a hall of crates has no second room: a 0 % there would read as a failure
         rooms = f"{r['reached_2_rooms']}/{multi} ({_percent(r['reached_2_rooms'], multi):.0f} %)"
-        if not multi:
-            rooms = "no multi-room world"  # a hall of crates: a 0 % there would read as a failure
+        rooms = rooms if multi else "no multi-room world"
         hits = f"{r['hit_while_not_fleeing']}"
         coverage = f"{100 * r['mean_coverage']:.0f} %"
-        if r["samples"] > 1 and multi:
-            rooms += ": " + ", ".join(map(str, r["rooms_per_sample"]))
         if r["samples"] > 1:
+            if multi:
+                rooms += ": " + ", ".join(map(str, r["rooms_per_sample"]))
             hits += " (" + ", ".join(map(str, r["hits_per_sample"])) + ")"
             coverage += ": " + ", ".join(f"{100 * c:.0f}" for c in r["coverage_per_sample"])
         lines.append(
@@ -579,9 +579,12 @@ def markdown_comparison(table: list[dict[str, Any]]) -> str:
 
 Row = dict[str, Any]
 
-#: what ``plot_comparison`` draws, a row each: label, the pooled figure, each sample's, and whether a
-#: group's row has the figure at all
-_COMPARED: list[tuple[str, Callable[[Row], float], Callable[[Row], list[float]], Callable[[Row], bool]]] = [
+#: a row of ``plot_comparison``: label, the pooled figure, each sample's, and whether a group's row
+#: has the figure at all
+Panel = tuple[str, Callable[[Row], float], Callable[[Row], list[float]], Callable[[Row], bool]]
+
+#: what ``plot_comparison`` draws
+_COMPARED: list[Panel] = [
     (
         "% of multi-room worlds: a 2nd room",
         lambda r: _percent(r["reached_2_rooms"], r["multi_room_worlds"]),
@@ -603,9 +606,14 @@ _COMPARED: list[tuple[str, Callable[[Row], float], Callable[[Row], list[float]],
 ]
 
 
+def _drawn(table: list[Row]) -> list[Panel]:
+    """The rows of ``_COMPARED`` some group has (no rooms row for halls of one room)."""
+    return [c for c in _COMPARED if any(c[3](r) for r in table)]
+
+
 def panels(table: list[Row]) -> list[str]:
-    """The rows ``plot_comparison`` draws: those some group has (no rooms row for halls of one room)."""
-    return [label for label, _, _, has in _COMPARED if any(has(r) for r in table)]
+    """The rows ``plot_comparison`` draws, by label."""
+    return [c[0] for c in _drawn(table)]
 
 
 def plot_comparison(table: list[dict[str, Any]], path: Path) -> None:
@@ -617,7 +625,7 @@ def plot_comparison(table: list[dict[str, Any]], path: Path) -> None:
     import matplotlib.pyplot as plt
 
     systems = sorted({r["system"] for r in table})
-    drawn = [c for c in _COMPARED if c[0] in panels(table)]
+    drawn = _drawn(table)
     fig, axes = plt.subplots(len(drawn), len(systems), figsize=(4.5 * len(systems), 3.0 * len(drawn)), squeeze=False)
     for col, system in enumerate(systems):
         rows = [r for r in table if r["system"] == system]
