@@ -560,14 +560,15 @@ def markdown_comparison(table: list[dict[str, Any]]) -> str:
     ]
     for r in table:
         multi = r["multi_room_worlds"]
-        # a hall of crates has no second room: a 0 % there would read as a failure
-        rooms = f"{r['reached_2_rooms']}/{multi} ({_percent(r['reached_2_rooms'], multi):.0f} %)"
-        rooms = rooms if multi else "no multi-room world"
+        if not multi:
+            rooms = "no multi-room world"  # a hall of crates: a 0 % there would read as a failure
+        else:
+            rooms = f"{r['reached_2_rooms']}/{multi} ({_percent(r['reached_2_rooms'], multi):.0f} %)"
+            if r["samples"] > 1:
+                rooms += ": " + ", ".join(map(str, r["rooms_per_sample"]))
         hits = f"{r['hit_while_not_fleeing']}"
         coverage = f"{100 * r['mean_coverage']:.0f} %"
         if r["samples"] > 1:
-            if multi:
-                rooms += ": " + ", ".join(map(str, r["rooms_per_sample"]))
             hits += " (" + ", ".join(map(str, r["hits_per_sample"])) + ")"
             coverage += ": " + ", ".join(f"{100 * c:.0f}" for c in r["coverage_per_sample"])
         lines.append(
